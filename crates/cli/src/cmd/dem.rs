@@ -1,0 +1,17 @@
+//! `sinter dem`: owned by the dem crate's work; placeholder until its first command lands.
+
+use crate::output::Ctx;
+use anyhow::Result;
+use clap::Subcommand;
+
+#[derive(Subcommand)]
+pub enum Cmd {
+    /// Print what this command group will contain (it is being built).
+    Status,
+}
+
+pub fn run(cmd: Cmd, _ctx: &Ctx) -> Result<()> {
+    match cmd {
+        Cmd::Status => anyhow::bail!("`sinter dem` has no commands yet"),
+    }
+}

@@ -1,0 +1,8 @@
+//! One module per command group.
+
+pub mod arrhenius;
+pub mod dem;
+pub mod macro_model;
+pub mod material;
+pub mod md;
+pub mod run;

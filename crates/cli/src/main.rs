@@ -1,0 +1,65 @@
+//! `sinter`: the sinterscale command line. It parses arguments, reads inputs, calls the scale
+//! crates and writes outputs; the physics lives in those crates.
+
+mod cmd;
+mod output;
+
+use clap::{Parser, Subcommand};
+use output::Ctx;
+
+const ABOUT: &str = "sinterscale: a multiscale simulator of powder sintering (MD -> DEM -> continuum)";
+
+const LONG_ABOUT: &str = "sinterscale: a multiscale simulator of powder sintering.
+
+Atomistic diffusion (EAM molecular dynamics) gives the grain-boundary diffusivity; a discrete
+element model of the powder in a die turns it into densification curves and viscous moduli; a
+continuum model uses those to predict the sintering of real parts.
+
+Examples:
+  sinter run                                  # the built-in NiAl case of Rojek et al.
+  sinter arrhenius fit data.csv               # D0 and Q from D(T), with an Arrhenius plot
+  sinter material show NiAl                   # the material card, every value with its source";
+
+#[derive(Parser)]
+#[command(name = "sinter", version, about = ABOUT, long_about = LONG_ABOUT)]
+struct Cli {
+    /// Print a machine-readable JSON summary on standard output instead of text.
+    #[arg(long, global = true)]
+    json: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    Run(cmd::run::Args),
+    #[command(subcommand)]
+    Arrhenius(cmd::arrhenius::Cmd),
+    #[command(subcommand)]
+    Material(cmd::material::Cmd),
+    /// Atomistic scale: EAM molecular dynamics (LAMMPS formats and numbers).
+    #[command(subcommand)]
+    Md(cmd::md::Cmd),
+    /// Micro scale: discrete element model of the powder in a die.
+    #[command(subcommand)]
+    Dem(cmd::dem::Cmd),
+    /// Macro scale: continuum viscous sintering of a material point along a loading path.
+    Macro(cmd::macro_model::Args),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let ctx = Ctx { json: cli.json };
+    let result = match cli.command {
+        Command::Run(a) => cmd::run::run(a, &ctx),
+        Command::Arrhenius(c) => cmd::arrhenius::run(c, &ctx),
+        Command::Material(c) => cmd::material::run(c, &ctx),
+        Command::Md(c) => cmd::md::run(c, &ctx),
+        Command::Dem(c) => cmd::dem::run(c, &ctx),
+        Command::Macro(a) => cmd::macro_model::run(a, &ctx),
+    };
+    if let Err(e) = result {
+        ctx.fail(&e);
+        std::process::exit(1);
+    }
+}

@@ -1,0 +1,292 @@
+//! The Arrhenius law D(T) = D0 exp(−Q/(R T)) and its weighted least-squares fit.
+//!
+//! The fit is linear in (ln D, 1/T): ln D = ln D0 − (Q/R)(1/T). With per-point errors σ_D the
+//! weights are 1/σ_lnD² with σ_lnD = σ_D/D (first order), and the parameter covariance is taken
+//! as absolute (σ are standard errors); without errors the points are weighted equally and the
+//! covariance is scaled by the residual variance (n − 2 degrees of freedom).
+
+use crate::constants::R_GAS_J_PER_MOL_K;
+use serde::{Deserialize, Serialize};
+
+/// D0 in m²/s, Q in J/mol.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Arrhenius {
+    pub d0_m2_s: f64,
+    pub q_j_mol: f64,
+}
+
+impl Arrhenius {
+    pub fn new(d0_m2_s: f64, q_j_mol: f64) -> Self {
+        Arrhenius { d0_m2_s, q_j_mol }
+    }
+    pub fn from_kj_mol(d0_m2_s: f64, q_kj_mol: f64) -> Self {
+        Arrhenius { d0_m2_s, q_j_mol: q_kj_mol * 1e3 }
+    }
+    /// D at absolute temperature `t_k`, in m²/s.
+    pub fn eval(&self, t_k: f64) -> f64 {
+        self.d0_m2_s * (-self.q_j_mol / (R_GAS_J_PER_MOL_K * t_k)).exp()
+    }
+    pub fn q_kj_mol(&self) -> f64 {
+        self.q_j_mol / 1e3
+    }
+}
+
+/// One measurement: temperature, D, and optionally its standard error.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ArrheniusPoint {
+    pub t_k: f64,
+    pub d_m2_s: f64,
+    pub d_err_m2_s: Option<f64>,
+}
+
+/// Result of [`fit`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ArrheniusFit {
+    pub law: Arrhenius,
+    /// Standard error of D0 (delta method from ln D0), m²/s.
+    pub d0_se_m2_s: f64,
+    /// Standard error of ln D0.
+    pub ln_d0_se: f64,
+    /// Standard error of Q, J/mol.
+    pub q_se_j_mol: f64,
+    /// Covariance matrix of (ln D0, Q [J/mol]).
+    pub covariance_ln_d0_q: [[f64; 2]; 2],
+    /// Correlation between ln D0 and Q.
+    pub correlation: f64,
+    pub points: usize,
+    pub weighted: bool,
+    /// χ² / (n − 2) for weighted fits (≈ 1 when the errors are right); residual variance otherwise.
+    pub reduced_chi2: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FitError {
+    #[error("an Arrhenius fit needs at least 2 points at 2 different temperatures, got {0}")]
+    TooFewPoints(usize),
+    #[error("point {index}: {message}")]
+    BadPoint { index: usize, message: String },
+    #[error("all points are at the same temperature; Q cannot be determined")]
+    Degenerate,
+}
+
+/// Weighted least-squares fit of ln D against 1/T.
+pub fn fit(points: &[ArrheniusPoint]) -> Result<ArrheniusFit, FitError> {
+    if points.len() < 2 {
+        return Err(FitError::TooFewPoints(points.len()));
+    }
+    let weighted = points.iter().any(|p| p.d_err_m2_s.is_some());
+    let mut xs = Vec::with_capacity(points.len());
+    let mut ys = Vec::with_capacity(points.len());
+    let mut ws = Vec::with_capacity(points.len());
+    for (index, p) in points.iter().enumerate() {
+        let bad = |message: String| FitError::BadPoint { index, message };
+        if !(p.t_k.is_finite() && p.t_k > 0.0) {
+            return Err(bad(format!("temperature {} K is not a positive absolute temperature", p.t_k)));
+        }
+        if !(p.d_m2_s.is_finite() && p.d_m2_s > 0.0) {
+            return Err(bad(format!("D = {} m²/s is not positive; ln D is undefined", p.d_m2_s)));
+        }
+        let w = if weighted {
+            match p.d_err_m2_s {
+                Some(e) if e.is_finite() && e > 0.0 => {
+                    let s = e / p.d_m2_s;
+                    1.0 / (s * s)
+                }
+                Some(e) => return Err(bad(format!("error {e} m²/s is not positive"))),
+                None => return Err(bad("has no error while other points do; give D_err for all or none".into())),
+            }
+        } else {
+            1.0
+        };
+        xs.push(1.0 / p.t_k);
+        ys.push(p.d_m2_s.ln());
+        ws.push(w);
+    }
+    let sw: f64 = ws.iter().sum();
+    let xm = xs.iter().zip(&ws).map(|(x, w)| w * x).sum::<f64>() / sw;
+    let ym = ys.iter().zip(&ws).map(|(y, w)| w * y).sum::<f64>() / sw;
+    // Centred sums keep the 2×2 problem well conditioned (1/T varies by a few % only).
+    let mut sxx = 0.0;
+    let mut sxy = 0.0;
+    for i in 0..xs.len() {
+        let dx = xs[i] - xm;
+        sxx += ws[i] * dx * dx;
+        sxy += ws[i] * dx * (ys[i] - ym);
+    }
+    if sxx <= 1e-30 * xm * xm * sw {
+        return Err(FitError::Degenerate);
+    }
+    let slope = sxy / sxx;
+    let intercept = ym - slope * xm;
+    let chi2: f64 = (0..xs.len()).map(|i| ws[i] * (ys[i] - intercept - slope * xs[i]).powi(2)).sum();
+    let dof = xs.len() as f64 - 2.0;
+    let reduced_chi2 = if dof > 0.0 { chi2 / dof } else { 0.0 };
+    let scale = if weighted { 1.0 } else { reduced_chi2 };
+    // Covariance of (intercept, slope) in the centred parametrisation, moved to x = 0.
+    let var_slope = scale / sxx;
+    let var_icpt = scale * (1.0 / sw + xm * xm / sxx);
+    let cov_is = -scale * xm / sxx;
+    let r = R_GAS_J_PER_MOL_K;
+    let q = -slope * r;
+    let d0 = intercept.exp();
+    let cov = [[var_icpt, -r * cov_is], [-r * cov_is, r * r * var_slope]];
+    let correlation = if var_icpt > 0.0 && var_slope > 0.0 { cov[0][1] / (cov[0][0] * cov[1][1]).sqrt() } else { 0.0 };
+    Ok(ArrheniusFit {
+        law: Arrhenius::new(d0, q),
+        d0_se_m2_s: d0 * var_icpt.sqrt(),
+        ln_d0_se: var_icpt.sqrt(),
+        q_se_j_mol: cov[1][1].sqrt(),
+        covariance_ln_d0_q: cov,
+        correlation,
+        points: xs.len(),
+        weighted,
+        reduced_chi2,
+    })
+}
+
+/// A named row of the paper's Table 1 (grain-boundary diffusivity from MD).
+#[derive(Debug, Clone, Copy)]
+pub struct Table1Row {
+    pub boundary: &'static str,
+    pub law: Arrhenius,
+}
+
+/// Rojek et al., Table 1: grain-boundary diffusivity of B2 NiAl bicrystals from MD (EAM2009).
+pub const TABLE1: [Table1Row; 3] = [
+    Table1Row { boundary: "[100-110]", law: Arrhenius { d0_m2_s: 3.66e-7, q_j_mol: 208e3 } },
+    Table1Row { boundary: "[100-111]", law: Arrhenius { d0_m2_s: 1.94e-5, q_j_mol: 214e3 } },
+    Table1Row { boundary: "[110-111]", law: Arrhenius { d0_m2_s: 1.73e-5, q_j_mol: 218e3 } },
+];
+
+/// The paper's "average" of Table 1 used as the DEM's initial guess: D0 = 1.24e-5 m²/s (the
+/// arithmetic mean of the rows' D0, rounded as the paper gives it), Q = 213 kJ/mol.
+pub const TABLE1_AVERAGE: Arrhenius = Arrhenius { d0_m2_s: 1.24e-5, q_j_mol: 213e3 };
+
+/// The paper's fit to the experiment: D0b = 9e-5 m²/s, Q = 213 kJ/mol.
+pub const PAPER_CALIBRATED: Arrhenius = Arrhenius { d0_m2_s: 9e-5, q_j_mol: 213e3 };
+
+/// The temperatures of the paper's MD study, K.
+pub const PAPER_TEMPERATURES_K: [f64; 3] = [1573.0, 1623.0, 1673.0];
+
+/// An Arrhenius plot (log D against 10⁴/T): measured points, fitted laws, and optionally the
+/// paper's Table 1 rows as dashed lines for comparison, over `t_range_k`.
+pub fn figure(
+    title: &str,
+    data: &[(String, Vec<ArrheniusPoint>)],
+    laws: &[(String, Arrhenius)],
+    show_table1: bool,
+    t_range_k: (f64, f64),
+) -> crate::plot::Figure {
+    use crate::plot::{Figure, Series, Style};
+    let mut f = Figure::new(title, "10⁴/T [1/K]", "D [m²/s]").log_y();
+    let line = |law: &Arrhenius| -> Vec<(f64, f64)> {
+        (0..=20)
+            .map(|k| {
+                let t = t_range_k.0 + (t_range_k.1 - t_range_k.0) * k as f64 / 20.0;
+                (1e4 / t, law.eval(t))
+            })
+            .collect()
+    };
+    let mut color = 0;
+    for (label, pts) in data {
+        f.add(Series::new(label.clone(), pts.iter().map(|p| (1e4 / p.t_k, p.d_m2_s)).collect(), Style::Points).color(color));
+        color += 1;
+    }
+    for (label, law) in laws {
+        f.add(Series::new(label.clone(), line(law), Style::Line).color(color));
+        color += 1;
+    }
+    if show_table1 {
+        for row in TABLE1 {
+            let label = format!("Table 1 {}: D0={:.3e}, Q={:.0} kJ/mol", row.boundary, row.law.d0_m2_s, row.law.q_kj_mol());
+            f.add(Series::new(label, line(&row.law), Style::Dashed).color(color));
+            color += 1;
+        }
+    }
+    f
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    fn pts(law: &Arrhenius, ts: &[f64]) -> Vec<ArrheniusPoint> {
+        ts.iter().map(|&t| ArrheniusPoint { t_k: t, d_m2_s: law.eval(t), d_err_m2_s: None }).collect()
+    }
+
+    #[test]
+    fn exact_points_recover_each_table1_row() {
+        for row in TABLE1 {
+            let f = fit(&pts(&row.law, &PAPER_TEMPERATURES_K)).unwrap();
+            assert!((f.law.d0_m2_s / row.law.d0_m2_s - 1.0).abs() < 1e-9, "{}", row.boundary);
+            assert!((f.law.q_j_mol / row.law.q_j_mol - 1.0).abs() < 1e-10, "{}", row.boundary);
+            assert!(f.q_se_j_mol < 1e-3);
+        }
+    }
+
+    #[test]
+    fn table1_average_is_mean_of_rows() {
+        let mean_d0 = TABLE1.iter().map(|r| r.law.d0_m2_s).sum::<f64>() / 3.0;
+        let mean_q = TABLE1.iter().map(|r| r.law.q_j_mol).sum::<f64>() / 3.0;
+        assert!((mean_d0 - TABLE1_AVERAGE.d0_m2_s).abs() < 0.005e-5);
+        assert!((mean_q - TABLE1_AVERAGE.q_j_mol).abs() < 1e3 / 3.0 + 1e-9);
+    }
+
+    /// Synthetic data with known D0, Q and 10 % log-normal noise: over many independent data
+    /// sets the true values fall within 1 σ about 68 % of the time and within 3 σ nearly always,
+    /// for both the weighted (known errors) and the unweighted (residual-scaled) fit.
+    #[test]
+    fn noisy_fit_recovers_truth_within_reported_error() {
+        let truth = Arrhenius::from_kj_mol(2.5e-5, 210.0);
+        let ts: Vec<f64> = (0..8).map(|i| 1500.0 + 30.0 * i as f64).collect();
+        let sigma = 0.10;
+        let noise: Normal<f64> = Normal::new(0.0, sigma).unwrap();
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(42);
+        for weighted in [true, false] {
+            let trials = 400;
+            let (mut within1, mut within3) = (0, 0);
+            for _ in 0..trials {
+                let p: Vec<_> = ts
+                    .iter()
+                    .map(|&t| {
+                        let d = truth.eval(t) * noise.sample(&mut rng).exp();
+                        ArrheniusPoint { t_k: t, d_m2_s: d, d_err_m2_s: weighted.then_some(sigma * d) }
+                    })
+                    .collect();
+                let f = fit(&p).unwrap();
+                let zq = (f.law.q_j_mol - truth.q_j_mol) / f.q_se_j_mol;
+                let zd = (f.law.d0_m2_s.ln() - truth.d0_m2_s.ln()) / f.ln_d0_se;
+                if zq.abs() < 1.0 {
+                    within1 += 1;
+                }
+                if zq.abs() < 3.0 && zd.abs() < 3.5 {
+                    within3 += 1;
+                }
+                assert!(f.correlation > 0.99, "ln D0 and Q are strongly correlated over a narrow T range");
+            }
+            let frac1 = within1 as f64 / trials as f64;
+            // Weighted: exact Gaussian, 68.3 %; unweighted: Student t with 6 dof, ~64 %.
+            assert!((0.58..0.76).contains(&frac1), "weighted={weighted}: {frac1}");
+            assert!(within3 as f64 / trials as f64 > 0.96, "weighted={weighted}: {within3}");
+        }
+    }
+
+    #[test]
+    fn bad_points_are_named() {
+        let law = TABLE1_AVERAGE;
+        let mut p = pts(&law, &PAPER_TEMPERATURES_K);
+        p[1].t_k = -10.0;
+        assert!(matches!(fit(&p), Err(FitError::BadPoint { index: 1, .. })));
+        let mut p = pts(&law, &PAPER_TEMPERATURES_K);
+        p[2].d_m2_s = 0.0;
+        assert!(matches!(fit(&p), Err(FitError::BadPoint { index: 2, .. })));
+        assert_eq!(fit(&p[..1]), Err(FitError::TooFewPoints(1)));
+        let same = pts(&law, &[1600.0, 1600.0]);
+        assert_eq!(fit(&same), Err(FitError::Degenerate));
+        let mut p = pts(&law, &PAPER_TEMPERATURES_K);
+        p[0].d_err_m2_s = Some(1e-12);
+        assert!(matches!(fit(&p), Err(FitError::BadPoint { index: 1, .. })));
+    }
+}

@@ -1,0 +1,17 @@
+//! sinterscale-core: what every scale shares.
+//!
+//! Physical constants and unit conversions at the boundaries between scales, the Arrhenius law
+//! and its weighted fit, material cards whose every value carries a unit and a source, strict
+//! configuration loading, and the output helpers (atomic writes, CSV with units, JSON, plots)
+//! that every stage uses.
+
+pub mod arrhenius;
+pub mod config;
+pub mod constants;
+pub mod error;
+pub mod io;
+pub mod material;
+pub mod plot;
+pub mod units;
+
+pub use error::InputError;
