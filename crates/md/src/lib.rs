@@ -1,1 +1,4 @@
-//! placeholder
+//! sinterscale-md: the atomistic scale. EAM molecular dynamics in LAMMPS metal units
+//! (Å, eV, ps, amu, K, bar), agreeing with LAMMPS to round-off.
+
+pub mod msd;
