@@ -1,1 +1,494 @@
-//! Mean squared displacement and diffusion coefficients (issue 4); filled in by its own work.
+//! Mean squared displacement and diffusion coefficients (MODEL.md §1.4, the paper's eqs. 3–4).
+//!
+//! Works on unwrapped positions stored frame-major (`frames × atoms`), in Å, at a fixed frame
+//! interval in ps. Three things matter for grain-boundary diffusion and are handled here:
+//! - **time origins**: every `origin_stride` frames, and the atoms counted for an origin are
+//!   those in the region *at that origin* (the boundary slab |z − z_gb| < δ/2, or the interiors);
+//! - **drift per grain**: at 1673 K the two grains of a bicrystal slide rigidly past each other,
+//!   and a single centre-of-mass correction leaves that sliding in the MSD as a spurious
+//!   diffusive term. Each grain's drift is measured from its interior atoms and removed from its
+//!   own atoms; boundary atoms are referred to the mean of the grains' drifts;
+//! - **components**: d = 2 in-plane (x, y) for a boundary normal to z, d = 3 for the bulk.
+//!
+//! D_avg = MSD(t)/(2 d t) at the window end (eq. 3; it carries the vibrational plateau as a bias
+//! of plateau/(2 d t)); D_inst = slope/(2 d) of a straight-line fit over a diffusive window past
+//! the plateau (eq. 4). Standard errors come from block averaging: the trajectory is cut into
+//! contiguous blocks, each block gives its own estimate, and SE = std/√B.
+
+use rayon::prelude::*;
+
+/// Unwrapped trajectory: `positions[f * n_atoms + i]` is atom `i` at frame `f`, in Å.
+#[derive(Debug, Clone, Copy)]
+pub struct Frames<'a> {
+    pub n_atoms: usize,
+    pub positions: &'a [[f64; 3]],
+    /// Time between frames, ps.
+    pub dt_ps: f64,
+}
+
+impl Frames<'_> {
+    pub fn n_frames(&self) -> usize {
+        self.positions.len().checked_div(self.n_atoms).unwrap_or(0)
+    }
+    fn at(&self, f: usize, i: usize) -> [f64; 3] {
+        self.positions[f * self.n_atoms + i]
+    }
+    /// The frames `[start, start + len)` as their own trajectory.
+    pub fn slice(&self, start: usize, len: usize) -> Frames<'_> {
+        Frames { n_atoms: self.n_atoms, positions: &self.positions[start * self.n_atoms..(start + len) * self.n_atoms], dt_ps: self.dt_ps }
+    }
+}
+
+/// How the centre-of-mass drift is removed.
+#[derive(Debug, Clone)]
+pub enum Drift {
+    /// Positions as they are.
+    None,
+    /// One centre-of-mass (equal weights) for all atoms.
+    Global,
+    /// Per grain: `grain_of_atom[i]` is the grain of atom i (0..n), or `BOUNDARY` to refer it to
+    /// the mean of all grains' drifts; `source[i]` says whether atom i is used to measure its
+    /// grain's drift (take the interior atoms, away from the boundary).
+    Grains { grain_of_atom: Vec<u32>, source: Vec<bool> },
+}
+
+/// Grain label of atoms referred to the mean drift of the grains.
+pub const BOUNDARY: u32 = u32::MAX;
+
+/// Which atoms an origin counts.
+#[derive(Debug, Clone)]
+pub enum Region {
+    All,
+    /// Atoms with periodic distance |z − c| < half_width to one of the centres, at the origin.
+    Slab {
+        centers_z: Vec<f64>,
+        half_width: f64,
+        box_z: f64,
+    },
+    /// The complement of a slab (grain interiors).
+    OutsideSlab {
+        centers_z: Vec<f64>,
+        half_width: f64,
+        box_z: f64,
+    },
+}
+
+impl Region {
+    fn contains(&self, z: f64) -> bool {
+        let near = |centers: &[f64], hw: f64, lz: f64| {
+            centers.iter().any(|&c| {
+                let mut d = z - c;
+                if lz > 0.0 {
+                    d -= lz * (d / lz).round();
+                }
+                d.abs() < hw
+            })
+        };
+        match self {
+            Region::All => true,
+            Region::Slab { centers_z, half_width, box_z } => near(centers_z, *half_width, *box_z),
+            Region::OutsideSlab { centers_z, half_width, box_z } => !near(centers_z, *half_width, *box_z),
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct MsdSpec {
+    /// Static atom mask (species, or any other selection); `None` = all atoms.
+    pub atoms: Option<Vec<bool>>,
+    pub region: Region,
+    /// Which Cartesian components count: [true, true, false] for in-plane (d = 2).
+    pub components: [bool; 3],
+    pub drift: Drift,
+    /// A new time origin every this many frames.
+    pub origin_stride: usize,
+    /// Largest lag, in frames.
+    pub max_lag: usize,
+}
+
+impl MsdSpec {
+    pub fn dimensionality(&self) -> usize {
+        self.components.iter().filter(|c| **c).count()
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct MsdCurve {
+    pub lag_ps: Vec<f64>,
+    pub msd_a2: Vec<f64>,
+    /// Atom-origin pairs averaged at each lag.
+    pub samples: Vec<u64>,
+    pub dimensionality: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MsdError {
+    #[error("the trajectory has {frames} frames; at least {needed} are needed for lags up to {max_lag} frames")]
+    TooShort { frames: usize, needed: usize, max_lag: usize },
+    #[error("no atoms were selected at any time origin (check the region and the atom mask)")]
+    EmptySelection,
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// Per-frame drift of each grain (or the global centre), as displacement from frame 0.
+fn drifts(fr: &Frames, drift: &Drift) -> (Vec<[f64; 3]>, usize) {
+    let nf = fr.n_frames();
+    match drift {
+        Drift::None => (vec![[0.0; 3]; nf], 1),
+        Drift::Global => {
+            let c: Vec<[f64; 3]> = (0..nf).map(|f| mean(fr, f, |_| true)).collect();
+            let c0 = c[0];
+            (c.iter().map(|p| sub(*p, c0)).collect(), 1)
+        }
+        Drift::Grains { grain_of_atom, source } => {
+            let ng = grain_of_atom.iter().filter(|g| **g != BOUNDARY).map(|g| *g as usize + 1).max().unwrap_or(0);
+            let mut out = vec![[0.0; 3]; nf * ng];
+            for g in 0..ng {
+                let c: Vec<[f64; 3]> = (0..nf).map(|f| mean(fr, f, |i| grain_of_atom[i] == g as u32 && source[i])).collect();
+                for f in 0..nf {
+                    out[f * ng + g] = sub(c[f], c[0]);
+                }
+            }
+            (out, ng)
+        }
+    }
+}
+
+fn mean(fr: &Frames, f: usize, pick: impl Fn(usize) -> bool) -> [f64; 3] {
+    let mut s = [0.0; 3];
+    let mut n = 0usize;
+    for i in 0..fr.n_atoms {
+        if pick(i) {
+            let p = fr.at(f, i);
+            for k in 0..3 {
+                s[k] += p[k];
+            }
+            n += 1;
+        }
+    }
+    if n == 0 {
+        return [0.0; 3];
+    }
+    s.map(|v| v / n as f64)
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+/// MSD(lag) averaged over atoms and time origins, with drift removed as specified.
+pub fn msd(fr: &Frames, spec: &MsdSpec) -> Result<MsdCurve, MsdError> {
+    let nf = fr.n_frames();
+    if spec.origin_stride == 0 || spec.max_lag == 0 {
+        return Err(MsdError::Invalid("origin_stride and max_lag must be at least 1".into()));
+    }
+    if let Some(m) = &spec.atoms {
+        if m.len() != fr.n_atoms {
+            return Err(MsdError::Invalid(format!("atom mask has {} entries for {} atoms", m.len(), fr.n_atoms)));
+        }
+    }
+    if let Drift::Grains { grain_of_atom, source } = &spec.drift {
+        if grain_of_atom.len() != fr.n_atoms || source.len() != fr.n_atoms {
+            return Err(MsdError::Invalid("grain labels must have one entry per atom".into()));
+        }
+    }
+    if nf < spec.max_lag + 1 {
+        return Err(MsdError::TooShort { frames: nf, needed: spec.max_lag + 1, max_lag: spec.max_lag });
+    }
+    let (drift, ng) = drifts(fr, &spec.drift);
+    // Drift of atom i at frame f.
+    let atom_drift = |f: usize, i: usize| -> [f64; 3] {
+        match &spec.drift {
+            Drift::None => [0.0; 3],
+            Drift::Global => drift[f],
+            Drift::Grains { grain_of_atom, .. } => {
+                let g = grain_of_atom[i];
+                if g == BOUNDARY {
+                    let mut s = [0.0; 3];
+                    for k in 0..ng {
+                        for c in 0..3 {
+                            s[c] += drift[f * ng + k][c] / ng as f64;
+                        }
+                    }
+                    s
+                } else {
+                    drift[f * ng + g as usize]
+                }
+            }
+        }
+    };
+    // Atoms selected at each origin (fixed for all its lags).
+    let origins: Vec<usize> = (0..nf - spec.max_lag).step_by(spec.origin_stride).collect();
+    let selected: Vec<Vec<u32>> = origins
+        .iter()
+        .map(|&o| {
+            (0..fr.n_atoms)
+                .filter(|&i| spec.atoms.as_ref().is_none_or(|m| m[i]) && spec.region.contains(fr.at(o, i)[2]))
+                .map(|i| i as u32)
+                .collect()
+        })
+        .collect();
+    if selected.iter().all(|s| s.is_empty()) {
+        return Err(MsdError::EmptySelection);
+    }
+    let comp = spec.components;
+    // Each lag is summed in a fixed order, so the result does not depend on the thread count.
+    let per_lag: Vec<(f64, u64)> = (1..=spec.max_lag)
+        .into_par_iter()
+        .map(|lag| {
+            let mut s = 0.0;
+            let mut n = 0u64;
+            for (oi, &o) in origins.iter().enumerate() {
+                for &i in &selected[oi] {
+                    let i = i as usize;
+                    let (p0, p1) = (fr.at(o, i), fr.at(o + lag, i));
+                    let (d0, d1) = (atom_drift(o, i), atom_drift(o + lag, i));
+                    for k in 0..3 {
+                        if comp[k] {
+                            let d = (p1[k] - p0[k]) - (d1[k] - d0[k]);
+                            s += d * d;
+                        }
+                    }
+                    n += 1;
+                }
+            }
+            (if n > 0 { s / n as f64 } else { f64::NAN }, n)
+        })
+        .collect();
+    Ok(MsdCurve {
+        lag_ps: (1..=spec.max_lag).map(|l| l as f64 * fr.dt_ps).collect(),
+        msd_a2: per_lag.iter().map(|p| p.0).collect(),
+        samples: per_lag.iter().map(|p| p.1).collect(),
+        dimensionality: spec.dimensionality(),
+    })
+}
+
+/// A diffusion estimate in Å²/ps with its standard error.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Estimate {
+    pub value: f64,
+    pub std_error: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct DiffusionResult {
+    /// eq. 4: slope over the window / 2d, Å²/ps.
+    pub d_inst_a2_ps: Estimate,
+    /// eq. 3: MSD/(2 d t) at the window end, Å²/ps.
+    pub d_avg_a2_ps: Estimate,
+    /// The MSD intercept of the linear fit (the vibrational plateau), Å².
+    pub plateau_a2: f64,
+    pub window_ps: (f64, f64),
+    pub blocks: usize,
+    pub dimensionality: usize,
+    pub curve: MsdCurve,
+}
+
+/// Least-squares line through (x, y): (slope, intercept).
+pub fn fit_line(x: &[f64], y: &[f64]) -> (f64, f64) {
+    let n = x.len() as f64;
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let sxx: f64 = x.iter().map(|v| (v - mx) * (v - mx)).sum();
+    let sxy: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let slope = if sxx > 0.0 { sxy / sxx } else { f64::NAN };
+    (slope, my - slope * mx)
+}
+
+fn window_estimates(c: &MsdCurve, window_ps: (f64, f64)) -> Result<(f64, f64, f64), MsdError> {
+    let idx: Vec<usize> =
+        (0..c.lag_ps.len()).filter(|&k| c.lag_ps[k] >= window_ps.0 - 1e-12 && c.lag_ps[k] <= window_ps.1 + 1e-12).collect();
+    if idx.len() < 2 {
+        return Err(MsdError::Invalid(format!(
+            "the diffusive window {:?} ps holds {} lags; it must lie within the MSD's lags (up to {} ps)",
+            window_ps,
+            idx.len(),
+            c.lag_ps.last().copied().unwrap_or(0.0)
+        )));
+    }
+    let x: Vec<f64> = idx.iter().map(|&k| c.lag_ps[k]).collect();
+    let y: Vec<f64> = idx.iter().map(|&k| c.msd_a2[k]).collect();
+    let (slope, icpt) = fit_line(&x, &y);
+    let d = c.dimensionality as f64;
+    let last = *idx.last().unwrap();
+    Ok((slope / (2.0 * d), c.msd_a2[last] / (2.0 * d * c.lag_ps[last]), icpt))
+}
+
+/// D_inst and D_avg over `window_ps` (past the ballistic/vibrational start), from the whole
+/// trajectory, with standard errors from `blocks` contiguous blocks (each ≥ max_lag + 1 frames).
+pub fn diffusion(fr: &Frames, spec: &MsdSpec, window_ps: (f64, f64), blocks: usize) -> Result<DiffusionResult, MsdError> {
+    let curve = msd(fr, spec)?;
+    let (d_inst, d_avg, plateau) = window_estimates(&curve, window_ps)?;
+    let nf = fr.n_frames();
+    if blocks < 2 {
+        return Err(MsdError::Invalid("block averaging needs at least 2 blocks".into()));
+    }
+    let len = nf / blocks;
+    if len < spec.max_lag + 1 {
+        return Err(MsdError::TooShort { frames: len, needed: spec.max_lag + 1, max_lag: spec.max_lag });
+    }
+    let mut bi = Vec::with_capacity(blocks);
+    let mut ba = Vec::with_capacity(blocks);
+    for b in 0..blocks {
+        let sub = fr.slice(b * len, len);
+        let c = msd(&sub, spec)?;
+        let (i, a, _) = window_estimates(&c, window_ps)?;
+        bi.push(i);
+        ba.push(a);
+    }
+    let se = |v: &[f64]| {
+        let n = v.len() as f64;
+        let m = v.iter().sum::<f64>() / n;
+        (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0)).sqrt() / n.sqrt()
+    };
+    Ok(DiffusionResult {
+        d_inst_a2_ps: Estimate { value: d_inst, std_error: se(&bi) },
+        d_avg_a2_ps: Estimate { value: d_avg, std_error: se(&ba) },
+        plateau_a2: plateau,
+        window_ps,
+        blocks,
+        dimensionality: curve.dimensionality,
+        curve,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    use rand_xoshiro::Xoshiro256PlusPlus;
+
+    /// Walkers on a random walk with diffusivity `d` (Å²/ps) per component, vibrating about
+    /// their walk with amplitude `vib` (Å, per component): MSD = 2 vib² + 2 D t per component.
+    fn walk(n: usize, frames: usize, dt: f64, d: f64, vib: f64, seed: u64) -> Vec<[f64; 3]> {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        let step = Normal::new(0.0, (2.0 * d * dt).sqrt()).unwrap();
+        let shake = Normal::new(0.0, vib).unwrap();
+        let mut site = vec![[0.0f64; 3]; n];
+        let mut out = Vec::with_capacity(n * frames);
+        for f in 0..frames {
+            for s in site.iter_mut() {
+                if f > 0 {
+                    for v in s.iter_mut() {
+                        *v += step.sample(&mut rng);
+                    }
+                }
+                out.push([s[0] + shake.sample(&mut rng), s[1] + shake.sample(&mut rng), s[2] + shake.sample(&mut rng)]);
+            }
+        }
+        out
+    }
+
+    fn spec(components: [bool; 3]) -> MsdSpec {
+        MsdSpec { atoms: None, region: Region::All, components, drift: Drift::None, origin_stride: 5, max_lag: 50 }
+    }
+
+    #[test]
+    fn recovers_d_in_3d_with_vibrational_plateau() {
+        let (d, vib) = (0.02, 0.3);
+        let pos = walk(400, 1000, 0.5, d, vib, 1);
+        let fr = Frames { n_atoms: 400, positions: &pos, dt_ps: 0.5 };
+        let r = diffusion(&fr, &spec([true; 3]), (5.0, 25.0), 8).unwrap();
+        let e = r.d_inst_a2_ps;
+        assert!((e.value - d).abs() < 3.0 * e.std_error, "{e:?}");
+        assert!(e.std_error < 0.1 * d, "the error is meaningful: {e:?}");
+        // The intercept is the plateau 3 · 2 vib².
+        assert!((r.plateau_a2 - 6.0 * vib * vib).abs() < 0.05, "{}", r.plateau_a2);
+        // D_avg carries the plateau bias plateau/(2 d t) at the window end (t = 25 ps).
+        let bias = 6.0 * vib * vib / (6.0 * 25.0);
+        assert!((r.d_avg_a2_ps.value - (d + bias)).abs() < 3.0 * r.d_avg_a2_ps.std_error + 1e-4, "{:?}", r.d_avg_a2_ps);
+    }
+
+    #[test]
+    fn recovers_d_in_plane_only() {
+        // Fast motion along z (normal to the boundary) must not leak into the in-plane D.
+        let mut pos = walk(300, 800, 0.5, 0.01, 0.2, 2);
+        let z = walk(300, 800, 0.5, 0.5, 0.0, 3);
+        for (p, q) in pos.iter_mut().zip(&z) {
+            p[2] = q[2];
+        }
+        let fr = Frames { n_atoms: 300, positions: &pos, dt_ps: 0.5 };
+        let r = diffusion(&fr, &spec([true, true, false]), (5.0, 25.0), 8).unwrap();
+        assert_eq!(r.dimensionality, 2);
+        let e = r.d_inst_a2_ps;
+        assert!((e.value - 0.01).abs() < 3.0 * e.std_error && e.std_error < 0.002, "{e:?}");
+    }
+
+    /// Two grains slide rigidly (each with its own random drift); atoms of a thin slab between
+    /// them diffuse. Per-grain drift removal gives D ≈ 0 in the grains and the right D in the
+    /// slab; a single centre-of-mass correction leaves a large spurious D in the grains.
+    #[test]
+    fn per_grain_drift_removal() {
+        let (n, frames, dt) = (600, 800, 0.5);
+        let mut pos = walk(n, frames, dt, 0.0, 0.2, 4);
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
+        let slide = Normal::new(0.0, (2.0 * 0.5 * dt).sqrt()).unwrap();
+        let gb = walk(n, frames, dt, 0.015, 0.0, 6);
+        let lz = 60.0;
+        let z0: Vec<f64> = (0..n).map(|i| (i as f64 + 0.5) * lz / n as f64).collect();
+        let grain = |z: f64| if z < lz / 2.0 { 0u32 } else { 1 };
+        let in_gb = |z: f64| (z - lz / 2.0).abs() < 2.0;
+        let mut drift = [[0.0f64; 3]; 2];
+        for f in 0..frames {
+            if f > 0 {
+                for g in drift.iter_mut() {
+                    g[0] += slide.sample(&mut rng);
+                    g[1] += slide.sample(&mut rng);
+                }
+            }
+            for i in 0..n {
+                let p = &mut pos[f * n + i];
+                let g = grain(z0[i]) as usize;
+                let own = if in_gb(z0[i]) {
+                    [(drift[0][0] + drift[1][0]) / 2.0, (drift[0][1] + drift[1][1]) / 2.0]
+                } else {
+                    [drift[g][0], drift[g][1]]
+                };
+                p[0] += own[0];
+                p[1] += own[1];
+                p[2] += z0[i];
+                if in_gb(z0[i]) {
+                    p[0] += gb[f * n + i][0];
+                    p[1] += gb[f * n + i][1];
+                }
+            }
+        }
+        let fr = Frames { n_atoms: n, positions: &pos, dt_ps: dt };
+        let labels: Vec<u32> = z0.iter().map(|&z| if in_gb(z) { BOUNDARY } else { grain(z) }).collect();
+        let source: Vec<bool> = z0.iter().map(|&z| (z - lz / 2.0).abs() > 5.0).collect();
+        let grains = Drift::Grains { grain_of_atom: labels, source };
+        let slab = Region::Slab { centers_z: vec![lz / 2.0], half_width: 2.0, box_z: 0.0 };
+        let interior = Region::OutsideSlab { centers_z: vec![lz / 2.0], half_width: 5.0, box_z: 0.0 };
+        let mk = |region: Region, drift: Drift| MsdSpec { region, drift, ..spec([true, true, false]) };
+        let w = (5.0, 25.0);
+        let gbd = diffusion(&fr, &mk(slab, grains.clone()), w, 8).unwrap().d_inst_a2_ps;
+        assert!((gbd.value - 0.015).abs() < 3.0 * gbd.std_error + 5e-4, "{gbd:?}");
+        let inside = diffusion(&fr, &mk(interior.clone(), grains), w, 8).unwrap().d_inst_a2_ps;
+        assert!(inside.value.abs() < 3.0 * inside.std_error + 2e-4, "{inside:?}");
+        let global = diffusion(&fr, &mk(interior, Drift::Global), w, 8).unwrap().d_inst_a2_ps;
+        // Each grain moves as a walker with D = 0.5 relative to the common centre: D ≈ 0.25.
+        assert!(global.value > 0.05, "a single COM correction leaves the sliding in: {global:?}");
+    }
+
+    #[test]
+    fn periodic_slab_selection_and_errors() {
+        let r = Region::Slab { centers_z: vec![0.0], half_width: 1.0, box_z: 10.0 };
+        assert!(r.contains(9.5) && r.contains(0.5) && !r.contains(5.0));
+        let pos = walk(10, 20, 1.0, 0.1, 0.0, 7);
+        let fr = Frames { n_atoms: 10, positions: &pos, dt_ps: 1.0 };
+        assert!(matches!(msd(&fr, &spec([true; 3])), Err(MsdError::TooShort { .. })));
+        let none = MsdSpec { atoms: Some(vec![false; 10]), max_lag: 5, ..spec([true; 3]) };
+        assert_eq!(msd(&fr, &none), Err(MsdError::EmptySelection));
+    }
+
+    #[test]
+    fn identical_across_thread_counts() {
+        let pos = walk(200, 300, 0.5, 0.02, 0.2, 8);
+        let fr = Frames { n_atoms: 200, positions: &pos, dt_ps: 0.5 };
+        let s = spec([true; 3]);
+        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| msd(&fr, &s).unwrap());
+        let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap().install(|| msd(&fr, &s).unwrap());
+        assert_eq!(one, two);
+    }
+}
