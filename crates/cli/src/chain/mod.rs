@@ -1,0 +1,177 @@
+//! The multiscale chain as stages in a run directory.
+//!
+//! Each stage reads the previous stages' files and writes its own into `RUN/NN-name/`. A stage is
+//! first written into `RUN/NN-name.partial/` and renamed when it completes, so an interrupted
+//! run never leaves a stage that looks finished; a long stage may keep a checkpoint in its
+//! partial directory and resume from it. A finished stage records the hash of its inputs (its
+//! settings, the content of its input files, the code version) in `stage.json`; the next run
+//! reuses it when that hash is unchanged.
+
+pub mod report;
+
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use sha2::{Digest, Sha256};
+use sinterscale_core::io::write_json;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The version of the code: crate version and the git commit it was built from.
+pub fn code_version() -> String {
+    format!("{} ({})", env!("CARGO_PKG_VERSION"), env!("SINTERSCALE_GIT_COMMIT"))
+}
+
+/// SHA-256 of a file's content, hex.
+pub fn file_hash(path: &Path) -> Result<String> {
+    let bytes = std::fs::read(path).with_context(|| format!("{}: cannot read to hash it", path.display()))?;
+    Ok(hex(&Sha256::digest(&bytes)))
+}
+
+fn hex(b: &[u8]) -> String {
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+/// What happened to a stage in this run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StageStatus {
+    Ran,
+    Reused,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct StageRecord {
+    pub name: String,
+    pub dir: PathBuf,
+    pub inputs_hash: String,
+    pub code_version: String,
+    pub status: StageStatus,
+    /// Wall time of the run that produced the stage's files, s.
+    pub wall_s: f64,
+    /// The stage's own summary (numbers, file names, figures, notes).
+    pub summary: Value,
+}
+
+/// Which stages run: all (reusing unchanged ones), from one on, or just one.
+#[derive(Debug, Clone, Default)]
+pub struct Selection {
+    pub force: bool,
+    pub from: Option<String>,
+    pub only: Option<String>,
+}
+
+pub struct Pipeline {
+    pub run_dir: PathBuf,
+    pub stages: Vec<&'static str>,
+    pub selection: Selection,
+    pub records: Vec<StageRecord>,
+    pub quiet: bool,
+}
+
+impl Pipeline {
+    pub fn new(run_dir: PathBuf, stages: Vec<&'static str>, selection: Selection) -> Result<Self> {
+        for s in selection.from.iter().chain(selection.only.iter()) {
+            if !stages.contains(&s.as_str()) {
+                bail!("unknown stage `{s}`; the stages are {}", stages.join(", "));
+            }
+        }
+        Ok(Pipeline { run_dir, stages, selection, records: Vec::new(), quiet: false })
+    }
+
+    fn index(&self, name: &str) -> usize {
+        self.stages.iter().position(|s| *s == name).expect("stage names are fixed by the chain")
+    }
+
+    pub fn stage_dir(&self, name: &str) -> PathBuf {
+        self.run_dir.join(format!("{:02}-{name}", self.index(name) + 1))
+    }
+
+    fn hash_inputs(settings: &Value, files: &[PathBuf]) -> Result<String> {
+        let mut h = Sha256::new();
+        h.update(code_version().as_bytes());
+        // serde_json's maps are ordered by key, so this text is canonical.
+        h.update(serde_json::to_string(settings)?.as_bytes());
+        for f in files {
+            h.update(file_hash(f)?.as_bytes());
+        }
+        Ok(hex(&h.finalize()))
+    }
+
+    fn load(dir: &Path) -> Option<StageRecord> {
+        let text = std::fs::read_to_string(dir.join("stage.json")).ok()?;
+        serde_json::from_str(&text).ok()
+    }
+
+    /// Runs (or reuses) a stage. `settings` are the values it depends on, `files` the input files
+    /// whose content it depends on; `body` gets the directory to write into and returns the
+    /// stage's summary.
+    pub fn stage(
+        &mut self,
+        name: &'static str,
+        settings: &Value,
+        files: &[PathBuf],
+        body: impl FnOnce(&Path) -> Result<Value>,
+    ) -> Result<Value> {
+        let dir = self.stage_dir(name);
+        let hash = Self::hash_inputs(settings, files)?;
+        let i = self.index(name);
+        let forced = self.selection.force
+            || self.selection.from.as_deref().is_some_and(|f| i >= self.index(f))
+            || self.selection.only.as_deref() == Some(name);
+        let before_only = self.selection.only.as_deref().is_some_and(|o| i < self.index(o));
+        if let Some(mut rec) = Self::load(&dir) {
+            if (!forced && rec.inputs_hash == hash) || before_only {
+                if rec.inputs_hash != hash {
+                    self.say(&format!("stage {name}: reused for --only although its inputs changed since it ran"));
+                } else {
+                    self.say(&format!("stage {name}: inputs unchanged, reusing {}", dir.display()));
+                }
+                rec.status = StageStatus::Reused;
+                self.records.push(rec.clone());
+                return Ok(rec.summary);
+            }
+        } else if before_only {
+            bail!(
+                "--only {}: stage `{name}` has not run in {} yet; run the chain without --only first",
+                self.selection.only.as_deref().unwrap_or(""),
+                self.run_dir.display()
+            );
+        }
+        let partial = dir.with_file_name(format!("{}.partial", dir.file_name().unwrap().to_string_lossy()));
+        // A partial directory from an interrupted run with the same inputs may hold a checkpoint.
+        let marker = partial.join(".inputs_hash");
+        if partial.exists() && std::fs::read_to_string(&marker).ok().as_deref() != Some(hash.as_str()) {
+            std::fs::remove_dir_all(&partial).with_context(|| format!("removing stale {}", partial.display()))?;
+        }
+        std::fs::create_dir_all(&partial).with_context(|| format!("creating {}", partial.display()))?;
+        std::fs::write(&marker, &hash).with_context(|| format!("writing {}", marker.display()))?;
+        self.say(&format!("stage {name}: running"));
+        let t0 = Instant::now();
+        let summary = body(&partial).with_context(|| format!("stage {name}"))?;
+        let rec = StageRecord {
+            name: name.to_string(),
+            dir: dir.clone(),
+            inputs_hash: hash,
+            code_version: code_version(),
+            status: StageStatus::Ran,
+            wall_s: t0.elapsed().as_secs_f64(),
+            summary: summary.clone(),
+        };
+        write_json(&partial.join("stage.json"), &rec)?;
+        let _ = std::fs::remove_file(&marker);
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).with_context(|| format!("replacing {}", dir.display()))?;
+        }
+        std::fs::rename(&partial, &dir).with_context(|| format!("finishing {}", dir.display()))?;
+        self.say(&format!("stage {name}: done in {:.1} s", rec.wall_s));
+        self.records.push(rec);
+        Ok(summary)
+    }
+
+    fn say(&self, msg: &str) {
+        if !self.quiet {
+            eprintln!("{msg}");
+        }
+    }
+}

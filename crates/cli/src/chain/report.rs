@@ -1,0 +1,119 @@
+//! `report.md` and a self-contained `report.html` (images embedded as base64) of a chain run.
+
+use base64::Engine;
+use sinterscale_core::io::atomic_write;
+use std::path::{Path, PathBuf};
+
+/// A block of the report.
+pub enum Block {
+    Heading(String),
+    Text(String),
+    /// A figure: caption and PNG path.
+    Figure(String, PathBuf),
+    /// A table: header and rows of cells.
+    Table(Vec<String>, Vec<Vec<String>>),
+}
+
+pub struct Report {
+    pub title: String,
+    pub blocks: Vec<Block>,
+}
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+impl Report {
+    pub fn new(title: impl Into<String>) -> Self {
+        Report { title: title.into(), blocks: Vec::new() }
+    }
+    pub fn heading(&mut self, s: impl Into<String>) {
+        self.blocks.push(Block::Heading(s.into()));
+    }
+    pub fn text(&mut self, s: impl Into<String>) {
+        self.blocks.push(Block::Text(s.into()));
+    }
+    pub fn figure(&mut self, caption: impl Into<String>, png: PathBuf) {
+        self.blocks.push(Block::Figure(caption.into(), png));
+    }
+    pub fn table(&mut self, header: Vec<String>, rows: Vec<Vec<String>>) {
+        self.blocks.push(Block::Table(header, rows));
+    }
+
+    /// Markdown with image links relative to `dir`.
+    pub fn to_markdown(&self, dir: &Path) -> String {
+        let mut s = format!("# {}\n\n", self.title);
+        for b in &self.blocks {
+            match b {
+                Block::Heading(h) => s.push_str(&format!("## {h}\n\n")),
+                Block::Text(t) => s.push_str(&format!("{t}\n\n")),
+                Block::Figure(c, p) => {
+                    let rel = p.strip_prefix(dir).unwrap_or(p);
+                    s.push_str(&format!("![{c}]({})\n\n*{c}*\n\n", rel.display()));
+                }
+                Block::Table(h, rows) => {
+                    s.push_str(&format!("| {} |\n|{}\n", h.join(" | "), "---|".repeat(h.len())));
+                    for r in rows {
+                        s.push_str(&format!("| {} |\n", r.iter().map(|c| c.replace('|', "\\|")).collect::<Vec<_>>().join(" | ")));
+                    }
+                    s.push('\n');
+                }
+            }
+        }
+        s
+    }
+
+    /// One HTML file with the figures embedded.
+    pub fn to_html(&self) -> std::io::Result<String> {
+        let mut s = format!(
+            "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{t}</title>\n<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto;padding:0 1em;line-height:1.45}}\
+             table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #bbb;padding:.25em .6em;text-align:left}}th{{background:#eee}}\
+             figure{{margin:1.5em 0}}img{{max-width:100%}}figcaption{{font-style:italic;color:#444}}pre{{background:#f6f6f6;padding:.6em}}</style></head><body>\n<h1>{t}</h1>\n",
+            t = esc(&self.title)
+        );
+        for b in &self.blocks {
+            match b {
+                Block::Heading(h) => s.push_str(&format!("<h2>{}</h2>\n", esc(h))),
+                Block::Text(t) => {
+                    for para in t.split("\n\n") {
+                        s.push_str(&format!("<p>{}</p>\n", esc(para).replace('\n', "<br>")));
+                    }
+                }
+                Block::Figure(c, p) => {
+                    let bytes = std::fs::read(p)?;
+                    let b64 = base64::engine::general_purpose::STANDARD.encode(bytes);
+                    s.push_str(&format!(
+                        "<figure><img alt=\"{c}\" src=\"data:image/png;base64,{b64}\"><figcaption>{c}</figcaption></figure>\n",
+                        c = esc(c)
+                    ));
+                }
+                Block::Table(h, rows) => {
+                    s.push_str("<table><tr>");
+                    for c in h {
+                        s.push_str(&format!("<th>{}</th>", esc(c)));
+                    }
+                    s.push_str("</tr>\n");
+                    for r in rows {
+                        s.push_str("<tr>");
+                        for c in r {
+                            s.push_str(&format!("<td>{}</td>", esc(c)));
+                        }
+                        s.push_str("</tr>\n");
+                    }
+                    s.push_str("</table>\n");
+                }
+            }
+        }
+        s.push_str("</body></html>\n");
+        Ok(s)
+    }
+
+    /// Writes DIR/report.md and DIR/report.html atomically.
+    pub fn write(&self, dir: &Path) -> anyhow::Result<(PathBuf, PathBuf)> {
+        let md = dir.join("report.md");
+        let html = dir.join("report.html");
+        atomic_write(&md, self.to_markdown(dir).as_bytes())?;
+        atomic_write(&html, self.to_html()?.as_bytes())?;
+        Ok((md, html))
+    }
+}
