@@ -1,0 +1,434 @@
+//! The moduli-table file: η_s(ρ), η_v(ρ), σ_sint(ρ) at a reference temperature, with provenance.
+//!
+//! One CSV file. The lines before the column header all start with `# ` and, with that prefix
+//! removed, form a TOML document (the header); then comes a plain CSV table that any CSV tool
+//! skipping `#` comments can read:
+//!
+//! ```text
+//! # format = "sinterscale-moduli-table"
+//! # format_version = 1
+//! # reference_temperature_k = 1673.0
+//! # [provenance]
+//! # source = "dem"
+//! # description = "DEM die runs at 30 MPa, 1751 particles, moving window of 20 samples"
+//! # created_by = "sinter moduli 0.1.0"
+//! # material = "NiAl"
+//! # particle_radius_m = 3.97e-6
+//! # activation_energy_kj_mol = 213.0
+//! # runs = ["runs/30mpa/densification.csv"]
+//! # [provenance.parameters]
+//! # pressure_pa = 30e6
+//! # [fit]
+//! # eta_s = { a = 1.2e12, b = 2.3 }
+//! # eta_v = { a = 3.4e11, b = 3.1, e = 1.2 }
+//! # sigma_sint = { a = 1.5e6, b = 2.0 }
+//! relative_density,eta_s_pa_s,eta_v_pa_s,sigma_sint_pa
+//! 0.62,4.1e11,1.2e12,5.7e5
+//! ...
+//! ```
+//!
+//! A free-text remark in the header is a TOML comment, i.e. `# # remark`. Rows: relative
+//! density strictly increasing in (0, 1); η_s, η_v > 0; σ_sint ≥ 0. `[fit]` is optional: when
+//! present it is used as the table's fitted forms (the writer may have fitted with its own
+//! weights); when absent the reader fits with [`fit_moduli`] (then all values must be > 0).
+//! Full description: docs/continuum.md.
+
+use crate::moduli::{fit_moduli, Moduli, ModuliFit, ModuliSample, ModuliSource, Pchip, TemperatureScaling};
+use serde::{Deserialize, Serialize};
+use sinterscale_core::config::{parse_toml, Checker};
+use sinterscale_core::error::InputError;
+use sinterscale_core::io::{atomic_write, fmt_num, Table};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+pub const FORMAT: &str = "sinterscale-moduli-table";
+pub const FORMAT_VERSION: u32 = 1;
+pub const COLUMNS: [&str; 4] = ["relative_density", "eta_s_pa_s", "eta_v_pa_s", "sigma_sint_pa"];
+
+/// Where the moduli come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Provenance {
+    /// `dem`, `closed_form`, `experiment` or `user`.
+    pub source: SourceKind,
+    /// What was run or measured, in words.
+    pub description: String,
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub created_by: String,
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub material: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub particle_radius_m: Option<f64>,
+    /// Activation energy of the diffusivity behind the moduli; the default Q for temperature scaling.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub activation_energy_kj_mol: Option<f64>,
+    /// The input files or run directories the table was made from.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub runs: Vec<String>,
+    /// Any further settings worth keeping (pressures, window length, mass scaling…).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub parameters: BTreeMap<String, toml::Value>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SourceKind {
+    Dem,
+    ClosedForm,
+    Experiment,
+    User,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Header {
+    format: String,
+    format_version: u32,
+    reference_temperature_k: f64,
+    provenance: Provenance,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    fit: Option<ModuliFit>,
+}
+
+/// A moduli table in memory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModuliTable {
+    /// The temperature the samples were obtained at, K.
+    pub reference_temperature_k: f64,
+    pub provenance: Provenance,
+    /// Sorted by strictly increasing relative density.
+    pub samples: Vec<ModuliSample>,
+    /// Fitted forms: from the file's `[fit]`, or fitted on reading.
+    pub fit: ModuliFit,
+}
+
+impl ModuliTable {
+    /// A table from samples (sorted here), fitting the forms with [`fit_moduli`].
+    pub fn from_samples(reference_temperature_k: f64, provenance: Provenance, mut samples: Vec<ModuliSample>) -> Result<Self, String> {
+        samples.sort_by(|a, b| a.relative_density.total_cmp(&b.relative_density));
+        let fit = fit_moduli(&samples).map_err(|e| e.to_string())?;
+        let t = ModuliTable { reference_temperature_k, provenance, samples, fit };
+        t.check().map_err(|(_, m)| m)?;
+        Ok(t)
+    }
+
+    /// The file text (TOML header as `# ` lines, then the CSV).
+    pub fn to_text(&self) -> String {
+        let header = Header {
+            format: FORMAT.into(),
+            format_version: FORMAT_VERSION,
+            reference_temperature_k: self.reference_temperature_k,
+            provenance: self.provenance.clone(),
+            fit: Some(self.fit),
+        };
+        let toml_text = toml::to_string(&header).expect("a moduli-table header always serialises");
+        let mut s = String::new();
+        for line in toml_text.lines() {
+            if line.is_empty() {
+                s.push_str("#\n");
+            } else {
+                s.push_str("# ");
+                s.push_str(line);
+                s.push('\n');
+            }
+        }
+        s.push_str(&COLUMNS.join(","));
+        s.push('\n');
+        for r in &self.samples {
+            let cells = [r.relative_density, r.eta_s_pa_s, r.eta_v_pa_s, r.sigma_sint_pa].map(fmt_num);
+            s.push_str(&cells.join(","));
+            s.push('\n');
+        }
+        s
+    }
+
+    /// Writes the table atomically.
+    pub fn write(&self, path: &Path) -> Result<(), InputError> {
+        atomic_write(path, self.to_text().as_bytes())
+    }
+
+    pub fn read(path: &Path) -> Result<Self, InputError> {
+        let text = std::fs::read_to_string(path).map_err(|source| InputError::Read { path: path.to_path_buf(), source })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses the file text; errors name the file and the line or key.
+    pub fn parse(text: &str, file: &Path) -> Result<Self, InputError> {
+        let mut header_text = String::new();
+        for (i, line) in text.lines().enumerate() {
+            let t = line.trim_start();
+            if t.is_empty() {
+                header_text.push('\n');
+                continue;
+            }
+            let Some(rest) = t.strip_prefix('#') else { break };
+            if !(rest.is_empty() || rest.starts_with(' ')) {
+                return Err(InputError::Table {
+                    file: file.to_path_buf(),
+                    line: i + 1,
+                    message: "header lines must start with `# ` followed by TOML (a remark is `# # …`)".into(),
+                });
+            }
+            header_text.push_str(rest.strip_prefix(' ').unwrap_or(rest));
+            header_text.push('\n');
+        }
+        if header_text.trim().is_empty() {
+            return Err(InputError::File {
+                file: file.to_path_buf(),
+                message: format!("no header: a moduli table starts with `# format = \"{FORMAT}\"` and the other `# ` header lines"),
+            });
+        }
+        let header: Header = parse_toml(&header_text, file)?;
+        let c = Checker::new(file);
+        if header.format != FORMAT {
+            return Err(c.invalid("format", format!("\"{}\" is not a moduli table; expected \"{FORMAT}\"", header.format)));
+        }
+        if header.format_version != FORMAT_VERSION {
+            return Err(c.invalid("format_version", format!("version {} is not supported; expected {FORMAT_VERSION}", header.format_version)));
+        }
+        c.temperature("reference_temperature_k", header.reference_temperature_k)?;
+        if let Some(r) = header.provenance.particle_radius_m {
+            c.positive("provenance.particle_radius_m", r)?;
+        }
+        if let Some(q) = header.provenance.activation_energy_kj_mol {
+            c.non_negative("provenance.activation_energy_kj_mol", q)?;
+        }
+        let table = Table::parse_csv(text, file, &COLUMNS, &[])?;
+        let col = |n: &str| table.column_index(n).expect("required column");
+        let (ir, is, iv, ik) = (col(COLUMNS[0]), col(COLUMNS[1]), col(COLUMNS[2]), col(COLUMNS[3]));
+        let samples: Vec<ModuliSample> = table
+            .rows
+            .iter()
+            .map(|r| ModuliSample { relative_density: r[ir], eta_s_pa_s: r[is], eta_v_pa_s: r[iv], sigma_sint_pa: r[ik] })
+            .collect();
+        // Data line numbers, for messages: the non-comment, non-blank lines after the header row.
+        let data_lines: Vec<usize> =
+            text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#')).map(|(i, _)| i + 1).skip(1).collect();
+        let fit = match header.fit {
+            Some(f) => f,
+            None => fit_moduli(&samples).map_err(|e| c.invalid("fit", format!("no [fit] in the header and the samples cannot be fitted: {e}")))?,
+        };
+        let t = ModuliTable { reference_temperature_k: header.reference_temperature_k, provenance: header.provenance, samples, fit };
+        t.check().map_err(|(row, message)| match row {
+            Some(r) => InputError::Table { file: file.to_path_buf(), line: data_lines.get(r).copied().unwrap_or(0), message },
+            None => InputError::File { file: file.to_path_buf(), message },
+        })?;
+        Ok(t)
+    }
+
+    /// Row-level checks: (row index, message).
+    fn check(&self) -> Result<(), (Option<usize>, String)> {
+        if self.samples.len() < 2 {
+            return Err((None, format!("a moduli table needs at least 2 rows, got {}", self.samples.len())));
+        }
+        for (i, s) in self.samples.iter().enumerate() {
+            if !(s.relative_density > 0.0 && s.relative_density < 1.0) {
+                return Err((Some(i), format!("relative_density {} is not in (0, 1)", s.relative_density)));
+            }
+            if i > 0 && s.relative_density <= self.samples[i - 1].relative_density {
+                return Err((Some(i), format!("relative_density must increase strictly: {} after {}", s.relative_density, self.samples[i - 1].relative_density)));
+            }
+            if !(s.eta_s_pa_s > 0.0 && s.eta_v_pa_s > 0.0) {
+                return Err((Some(i), format!("eta_s_pa_s = {} and eta_v_pa_s = {} must be > 0", s.eta_s_pa_s, s.eta_v_pa_s)));
+            }
+            if s.sigma_sint_pa < 0.0 {
+                return Err((Some(i), format!("sigma_sint_pa = {} must be >= 0", s.sigma_sint_pa)));
+            }
+        }
+        for (name, f) in [("eta_s", self.fit.eta_s), ("eta_v", self.fit.eta_v), ("sigma_sint", self.fit.sigma_sint)] {
+            if !(f.a.is_finite() && f.a > 0.0 && f.b.is_finite() && f.e.is_finite()) {
+                return Err((None, format!("fit.{name} = {f:?}: a must be > 0 and b, e finite")));
+            }
+        }
+        Ok(())
+    }
+
+    /// Relative-density range of the samples.
+    pub fn range(&self) -> (f64, f64) {
+        (self.samples[0].relative_density, self.samples[self.samples.len() - 1].relative_density)
+    }
+}
+
+/// How a [`TabulatedModuli`] evaluates between and beyond the samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Interpolation {
+    /// Monotone cubic (PCHIP) through ln η_s, ln η_v and σ_sint against x = −ln(1 − ρ)
+    /// (in which ψ-forms are nearly straight) inside the sample range;
+    /// outside it, the fitted form scaled to meet the end sample (continuous, and monotone
+    /// wherever the fitted form is).
+    Pchip,
+    /// The fitted forms everywhere.
+    Fit,
+}
+
+/// The interpolation abscissa x = −ln(1 − ρ), increasing with ρ.
+fn porosity_coordinate(rho: f64) -> f64 {
+    -(1.0 - rho).ln()
+}
+
+/// Moduli from a table, scaled in temperature from its reference temperature.
+#[derive(Debug, Clone)]
+pub struct TabulatedModuli {
+    pub table: ModuliTable,
+    pub interpolation: Interpolation,
+    /// Scaling of the viscosities; its reference temperature should be the table's.
+    pub scaling: TemperatureScaling,
+    ln_eta_s: Pchip,
+    ln_eta_v: Pchip,
+    sigma: Pchip,
+}
+
+impl TabulatedModuli {
+    pub fn new(table: ModuliTable, interpolation: Interpolation, scaling: TemperatureScaling) -> Self {
+        let x: Vec<f64> = table.samples.iter().map(|s| porosity_coordinate(s.relative_density)).collect();
+        let ln_eta_s = Pchip::new(x.clone(), table.samples.iter().map(|s| s.eta_s_pa_s.ln()).collect());
+        let ln_eta_v = Pchip::new(x.clone(), table.samples.iter().map(|s| s.eta_v_pa_s.ln()).collect());
+        let sigma = Pchip::new(x, table.samples.iter().map(|s| s.sigma_sint_pa).collect());
+        TabulatedModuli { table, interpolation, scaling, ln_eta_s, ln_eta_v, sigma }
+    }
+
+    /// The moduli at the reference temperature.
+    pub fn at_reference(&self, rho: f64) -> Moduli {
+        let fit = &self.table.fit;
+        match self.interpolation {
+            Interpolation::Fit => fit.moduli(rho),
+            Interpolation::Pchip => {
+                let (lo, hi) = self.table.range();
+                if rho < lo || rho > hi {
+                    let end = if rho < lo { lo } else { hi };
+                    let at = |p: &Pchip| p.eval(porosity_coordinate(end));
+                    let (s_end, v_end, k_end) = (at(&self.ln_eta_s).exp(), at(&self.ln_eta_v).exp(), at(&self.sigma));
+                    Moduli {
+                        eta_s_pa_s: s_end * fit.eta_s.eval(rho) / fit.eta_s.eval(end),
+                        eta_v_pa_s: v_end * fit.eta_v.eval(rho) / fit.eta_v.eval(end),
+                        sigma_sint_pa: k_end * fit.sigma_sint.eval(rho) / fit.sigma_sint.eval(end),
+                    }
+                } else {
+                    let x = porosity_coordinate(rho);
+                    Moduli {
+                        eta_s_pa_s: self.ln_eta_s.eval(x).exp(),
+                        eta_v_pa_s: self.ln_eta_v.eval(x).exp(),
+                        sigma_sint_pa: self.sigma.eval(x),
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl ModuliSource for TabulatedModuli {
+    fn moduli(&self, rho: f64, t_k: f64) -> Moduli {
+        let m = self.at_reference(rho);
+        let f = self.scaling.factor(t_k);
+        Moduli { eta_s_pa_s: m.eta_s_pa_s * f, eta_v_pa_s: m.eta_v_pa_s * f, sigma_sint_pa: m.sigma_sint_pa }
+    }
+    fn describe(&self) -> String {
+        let (lo, hi) = self.table.range();
+        format!(
+            "moduli table ({:?}, {} rows, ρ {lo}..{hi}, at {} K; {:?}; {}): {}",
+            self.table.provenance.source,
+            self.table.samples.len(),
+            self.table.reference_temperature_k,
+            self.interpolation,
+            self.scaling.describe(),
+            self.table.provenance.description
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::moduli::Skorokhod;
+
+    fn skorokhod_table() -> (Skorokhod, ModuliTable) {
+        let sk = Skorokhod::new(4e11, 2.0, 4e-6, TemperatureScaling::None);
+        let samples = (0..9)
+            .map(|i| {
+                let r = 0.55 + 0.05 * i as f64;
+                let m = sk.moduli(r, 1673.0);
+                ModuliSample { relative_density: r, eta_s_pa_s: m.eta_s_pa_s, eta_v_pa_s: m.eta_v_pa_s, sigma_sint_pa: m.sigma_sint_pa }
+            })
+            .collect();
+        let prov = Provenance {
+            source: SourceKind::ClosedForm,
+            description: "Skorokhod, eta0 = 4e11 Pa s".into(),
+            created_by: "test".into(),
+            material: "NiAl".into(),
+            particle_radius_m: Some(4e-6),
+            activation_energy_kj_mol: Some(213.0),
+            runs: vec!["none".into()],
+            parameters: [("eta0_pa_s".to_string(), toml::Value::Float(4e11))].into_iter().collect(),
+        };
+        (sk, ModuliTable::from_samples(1673.0, prov, samples).unwrap())
+    }
+
+    #[test]
+    fn round_trip_is_exact_and_csv_readable() {
+        let (_, t) = skorokhod_table();
+        let text = t.to_text();
+        let back = ModuliTable::parse(&text, Path::new("m.csv")).unwrap();
+        assert_eq!(back, t);
+        // The data part is a plain CSV for core's reader (comments skipped).
+        let plain = Table::parse_csv(&text, Path::new("m.csv"), &COLUMNS, &[]).unwrap();
+        assert_eq!(plain.rows.len(), 9);
+        // Without [fit], the reader fits; Skorokhod samples give its exponents back.
+        let no_fit: String = {
+            let start = text.find("# [fit]").unwrap();
+            let end = text.find("relative_density,").unwrap();
+            format!("{}{}", &text[..start], &text[end..])
+        };
+        let refit = ModuliTable::parse(&no_fit, Path::new("m.csv")).unwrap();
+        assert!((refit.fit.eta_v.e - 1.0).abs() < 1e-9 && (refit.fit.eta_s.b - 2.0).abs() < 1e-9);
+    }
+
+    /// Skorokhod's forms are ψ/φ forms, so both interpolations reproduce them inside the range
+    /// (PCHIP to its interpolation error) and beyond it (the fitted form is exact here).
+    #[test]
+    fn tabulated_skorokhod_reproduces_the_closed_form() {
+        let (sk, t) = skorokhod_table();
+        for interp in [Interpolation::Pchip, Interpolation::Fit] {
+            let tm = TabulatedModuli::new(t.clone(), interp, TemperatureScaling::None);
+            for k in 0..=40 {
+                let r = 0.45 + 0.0125 * k as f64;
+                let (a, b) = (tm.moduli(r, 1673.0), sk.moduli(r, 1673.0));
+                // PCHIP of ln η against −ln(1−ρ) on a 0.05 grid: measured errors 4e-4 inside,
+                // 3e-3 in the last interval (the one-sided end slope); the fitted form is exact.
+                let tol = match interp {
+                    Interpolation::Fit => 1e-10,
+                    _ if r > 0.9 => 5e-3,
+                    _ => 1e-3,
+                };
+                for (x, y) in [(a.eta_s_pa_s, b.eta_s_pa_s), (a.eta_v_pa_s, b.eta_v_pa_s), (a.sigma_sint_pa, b.sigma_sint_pa)] {
+                    assert!((x / y - 1.0).abs() < tol, "{interp:?} rho={r}: {x} vs {y}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bad_tables_name_file_and_line() {
+        let (_, t) = skorokhod_table();
+        let text = t.to_text();
+        let e = ModuliTable::parse(&text.replace("format_version = 1", "format_version = 3"), Path::new("m.csv")).unwrap_err();
+        assert!(e.to_string().contains("m.csv") && e.to_string().contains("format_version"), "{e}");
+        let e = ModuliTable::parse(&text.replace("reference_temperature_k = 1673.0", "reference_temperature_k = -1.0"), Path::new("m.csv"))
+            .unwrap_err();
+        assert!(e.to_string().contains("reference_temperature_k") && e.to_string().contains("> 0 K"), "{e}");
+        let e = ModuliTable::parse(&text.replace("source = \"closed_form\"", "source = \"guess\""), Path::new("m.csv")).unwrap_err();
+        assert_eq!(e.kind(), "invalid", "{e}");
+        let e = ModuliTable::parse(&text.replace("source = \"closed_form\"", "source = \"dem\"\n# sauce = 1"), Path::new("m.csv"))
+            .unwrap_err();
+        assert_eq!(e.kind(), "unknown_key", "{e}");
+        // Swap two data rows: density no longer increasing, error at the second of them.
+        let lines: Vec<&str> = text.lines().collect();
+        let h = lines.iter().position(|l| l.starts_with("relative_density")).unwrap();
+        let mut swapped = lines.clone();
+        swapped.swap(h + 2, h + 3);
+        let e = ModuliTable::parse(&swapped.join("\n"), Path::new("m.csv")).unwrap_err();
+        assert!(e.to_string().contains(&format!("m.csv:{}", h + 4)) && e.to_string().contains("increase"), "{e}");
+        let e = ModuliTable::parse("relative_density,eta_s_pa_s,eta_v_pa_s,sigma_sint_pa\n0.6,1,1,1\n", Path::new("m.csv")).unwrap_err();
+        assert!(e.to_string().contains("no header"), "{e}");
+    }
+}
