@@ -1,0 +1,171 @@
+//! Initial packings: random sequential insertion of non-overlapping spheres in the die (a loose
+//! packing, then settled by the engine), and `x y z r` text files.
+
+use crate::distribution::SizeDistribution;
+use glam::DVec3;
+use rand::{Rng, SeedableRng};
+use sinterscale_core::InputError;
+use std::path::Path;
+
+/// Sphere centres and radii.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Packing {
+    pub centres: Vec<DVec3>,
+    pub radii: Vec<f64>,
+}
+
+impl Packing {
+    pub fn len(&self) -> usize {
+        self.centres.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.centres.is_empty()
+    }
+    pub fn solid_volume(&self) -> f64 {
+        self.radii.iter().map(|r| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3)).sum()
+    }
+    /// Largest overlap between two spheres, or between a sphere and the die (radius `rc`, bottom 0).
+    pub fn max_overlap(&self, rc: f64) -> f64 {
+        let mut m = 0.0f64;
+        for i in 0..self.len() {
+            let (c, r) = (self.centres[i], self.radii[i]);
+            m = m.max(r - c.z).max(r + (c.x * c.x + c.y * c.y).sqrt() - rc);
+            for j in 0..i {
+                m = m.max(r + self.radii[j] - (c - self.centres[j]).length());
+            }
+        }
+        m
+    }
+}
+
+/// Random sequential addition of `n` spheres with radii from `dist` into the cylinder of radius
+/// `die_radius` between z = 0 and z = `height`, none overlapping another or the die (seeded).
+/// When the region is too full the error says how many spheres fit.
+pub fn random_loose(n: usize, dist: &SizeDistribution, die_radius: f64, height: f64, seed: u64) -> Result<Packing, String> {
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
+    let rmax = dist.r_max();
+    if 2.0 * rmax >= height || rmax >= die_radius {
+        return Err(format!("the largest sphere (r = {rmax:e} m) does not fit the insertion region"));
+    }
+    let cell = 2.0 * rmax;
+    let nxy = (2.0 * die_radius / cell).ceil() as usize + 1;
+    let nz = (height / cell).ceil() as usize + 1;
+    let mut grid: Vec<Vec<u32>> = vec![Vec::new(); nxy * nxy * nz];
+    let key = |c: DVec3| -> (usize, usize, usize) {
+        (
+            (((c.x + die_radius) / cell) as usize).min(nxy - 1),
+            (((c.y + die_radius) / cell) as usize).min(nxy - 1),
+            ((c.z / cell) as usize).min(nz - 1),
+        )
+    };
+    let mut p = Packing::default();
+    let max_attempts = 5_000usize * n.max(100);
+    let mut attempts = 0usize;
+    let mut r = dist.sample(&mut rng);
+    while p.len() < n {
+        attempts += 1;
+        if attempts > max_attempts {
+            return Err(format!("only {} of {n} spheres fit without overlap in {attempts} attempts (raise the insertion height)", p.len()));
+        }
+        let rr = die_radius - r;
+        let rad = rr * rng.gen::<f64>().sqrt();
+        let th = std::f64::consts::TAU * rng.gen::<f64>();
+        let c = DVec3::new(rad * th.cos(), rad * th.sin(), r + (height - 2.0 * r) * rng.gen::<f64>());
+        let (kx, ky, kz) = key(c);
+        let mut ok = true;
+        'search: for z in kz.saturating_sub(1)..(kz + 2).min(nz) {
+            for y in ky.saturating_sub(1)..(ky + 2).min(nxy) {
+                for x in kx.saturating_sub(1)..(kx + 2).min(nxy) {
+                    for &j in &grid[(z * nxy + y) * nxy + x] {
+                        let s = r + p.radii[j as usize];
+                        if (p.centres[j as usize] - c).length_squared() < s * s {
+                            ok = false;
+                            break 'search;
+                        }
+                    }
+                }
+            }
+        }
+        if ok {
+            grid[(kz * nxy + ky) * nxy + kx].push(p.len() as u32);
+            p.centres.push(c);
+            p.radii.push(r);
+            r = dist.sample(&mut rng);
+        }
+    }
+    Ok(p)
+}
+
+/// Reads `x y z r` lines (metres; `#` comments and blank lines skipped).
+pub fn read_xyzr(path: &Path) -> Result<Packing, InputError> {
+    let text = std::fs::read_to_string(path).map_err(|source| InputError::Read { path: path.to_path_buf(), source })?;
+    parse_xyzr(&text, path)
+}
+
+pub fn parse_xyzr(text: &str, file: &Path) -> Result<Packing, InputError> {
+    let mut p = Packing::default();
+    for (k, line) in text.lines().enumerate() {
+        let s = line.split('#').next().unwrap_or("").trim();
+        if s.is_empty() {
+            continue;
+        }
+        let err = |message: String| InputError::Table { file: file.to_path_buf(), line: k + 1, message };
+        let v: Vec<&str> = s.split_whitespace().collect();
+        if v.len() != 4 {
+            return Err(err(format!("expected 4 numbers `x y z r` (metres), found {} fields", v.len())));
+        }
+        let mut x = [0.0; 4];
+        for (m, f) in v.iter().enumerate() {
+            x[m] = f.parse::<f64>().map_err(|_| err(format!("field {} `{f}` is not a number", m + 1)))?;
+            if !x[m].is_finite() {
+                return Err(err(format!("field {} `{f}` is not finite", m + 1)));
+            }
+        }
+        if x[3] <= 0.0 {
+            return Err(err(format!("radius {} must be positive", x[3])));
+        }
+        p.centres.push(DVec3::new(x[0], x[1], x[2]));
+        p.radii.push(x[3]);
+    }
+    if p.is_empty() {
+        return Err(InputError::File { file: file.to_path_buf(), message: "no particles (expected lines `x y z r` in metres)".into() });
+    }
+    Ok(p)
+}
+
+/// Writes `x y z r` lines, atomically.
+pub fn write_xyzr(path: &Path, p: &Packing) -> Result<(), InputError> {
+    let mut s = String::from("# x y z r  (m)\n");
+    for (c, r) in p.centres.iter().zip(&p.radii) {
+        s.push_str(&format!("{:.9e} {:.9e} {:.9e} {:.9e}\n", c.x, c.y, c.z, r));
+    }
+    sinterscale_core::io::atomic_write(path, s.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn insertion_is_seeded_and_overlap_free() {
+        let d = SizeDistribution::Uniform { min: 3.6e-6, max: 4.4e-6 };
+        let a = random_loose(300, &d, 50e-6, 40e-6, 5).unwrap();
+        assert_eq!(a, random_loose(300, &d, 50e-6, 40e-6, 5).unwrap());
+        assert_eq!(a.len(), 300);
+        assert!(a.max_overlap(50e-6) <= 0.0);
+        assert!(random_loose(10_000, &d, 20e-6, 20e-6, 5).unwrap_err().contains("only"));
+    }
+
+    #[test]
+    fn xyzr_errors_name_the_line() {
+        let f = Path::new("p.txt");
+        let p = parse_xyzr("# c\n1 2 3 0.5\n\n4 5 6 1e-6\n", f).unwrap();
+        assert_eq!(p.len(), 2);
+        let e = parse_xyzr("1 2 3 0.5\n1 2 x 1\n", f).unwrap_err();
+        assert!(e.to_string().contains("p.txt:2") && e.to_string().contains("`x`"), "{e}");
+        let e = parse_xyzr("1 2 3\n", f).unwrap_err();
+        assert!(e.to_string().contains("4 numbers"), "{e}");
+        assert!(parse_xyzr("1 2 3 -1\n", f).is_err());
+        assert!(parse_xyzr("# nothing\n", f).is_err());
+    }
+}

@@ -1,0 +1,117 @@
+//! The particle set: spheres as flat arrays (structure of arrays), addressed by index.
+//!
+//! Indices change when the engine sorts the particles spatially at a neighbour-list rebuild; the
+//! `id` array keeps each particle's original number (its line in the input, its insertion order).
+
+use glam::DVec3;
+
+/// Spheres as flat arrays. All vectors have the same length.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Particles {
+    pub pos: Vec<DVec3>,
+    pub vel: Vec<DVec3>,
+    /// Angular velocity, rad/s.
+    pub omega: Vec<DVec3>,
+    pub radius: Vec<f64>,
+    /// Mass as integrated (includes the mass-scaling factor of the world).
+    pub mass: Vec<f64>,
+    pub inv_mass: Vec<f64>,
+    /// Moment of inertia of the sphere, 2/5 m r² (scaled with the mass).
+    pub inertia: Vec<f64>,
+    /// 1/I; set to 0 to freeze a particle's rotation.
+    pub inv_inertia: Vec<f64>,
+    pub force: Vec<DVec3>,
+    pub torque: Vec<DVec3>,
+    /// Index into the world's material table.
+    pub material: Vec<u16>,
+    /// Original particle number, stable across spatial sorting.
+    pub id: Vec<u32>,
+}
+
+impl Particles {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    pub fn len(&self) -> usize {
+        self.pos.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.pos.is_empty()
+    }
+
+    /// Adds a sphere at rest of radius `radius` and material density `density` (kg/m³).
+    pub fn push(&mut self, pos: DVec3, radius: f64, density: f64, material: u16) -> usize {
+        let m = density * 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3);
+        let inertia = 0.4 * m * radius * radius;
+        let id = self.pos.len() as u32;
+        self.pos.push(pos);
+        self.vel.push(DVec3::ZERO);
+        self.omega.push(DVec3::ZERO);
+        self.radius.push(radius);
+        self.mass.push(m);
+        self.inv_mass.push(1.0 / m);
+        self.inertia.push(inertia);
+        self.inv_inertia.push(1.0 / inertia);
+        self.force.push(DVec3::ZERO);
+        self.torque.push(DVec3::ZERO);
+        self.material.push(material);
+        self.id.push(id);
+        id as usize
+    }
+
+    /// Multiplies masses and inertias by `factor` (density scaling).
+    pub fn scale_mass(&mut self, factor: f64) {
+        for i in 0..self.len() {
+            self.mass[i] *= factor;
+            self.inertia[i] *= factor;
+            self.inv_mass[i] = 1.0 / self.mass[i];
+            if self.inv_inertia[i] != 0.0 {
+                self.inv_inertia[i] = 1.0 / self.inertia[i];
+            }
+        }
+    }
+
+    /// Total solid volume Σ 4/3 π r³.
+    pub fn solid_volume(&self) -> f64 {
+        self.radius.iter().map(|r| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3)).sum()
+    }
+
+    pub fn r_min(&self) -> f64 {
+        self.radius.iter().copied().fold(f64::INFINITY, f64::min)
+    }
+
+    pub fn r_max(&self) -> f64 {
+        self.radius.iter().copied().fold(0.0, f64::max)
+    }
+
+    /// Translational plus rotational kinetic energy (with the integrated masses).
+    pub fn kinetic_energy(&self) -> f64 {
+        let mut e = 0.0;
+        for i in 0..self.len() {
+            e += 0.5 * self.mass[i] * self.vel[i].length_squared() + 0.5 * self.inertia[i] * self.omega[i].length_squared();
+        }
+        e
+    }
+
+    /// Reorders every array so that new index k holds old particle `order[k]`.
+    pub fn permute(&mut self, order: &[u32]) {
+        fn p<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
+            let n: Vec<T> = order.iter().map(|&o| v[o as usize]).collect();
+            *v = n;
+        }
+        p(&mut self.pos, order);
+        p(&mut self.vel, order);
+        p(&mut self.omega, order);
+        p(&mut self.radius, order);
+        p(&mut self.mass, order);
+        p(&mut self.inv_mass, order);
+        p(&mut self.inertia, order);
+        p(&mut self.inv_inertia, order);
+        p(&mut self.force, order);
+        p(&mut self.torque, order);
+        p(&mut self.material, order);
+        p(&mut self.id, order);
+    }
+}

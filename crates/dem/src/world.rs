@@ -1,0 +1,563 @@
+//! The world: particles, die and punch, contact store and law, and the time step.
+//!
+//! One step (velocity Verlet, as LIGGGHTS nve/sphere) is a sequence of named, timed stages:
+//!
+//! 1. `integrate`: second half-kick of the previous step, first half-kick and drift of this one,
+//!    and the displacement check for the Verlet list (parallel over particles);
+//! 2. `punch`: the punch controller sets the punch velocity from the last measured force and
+//!    moves it;
+//! 3. `neighbour`: when a particle moved more than skin/2 since the last build, the particles are
+//!    sorted by cell, the pair list rebuilt from a cell grid and the contact states merged into it;
+//! 4. `pairs`: every pair in the list is evaluated by the contact law into a per-pair result
+//!    (parallel over pairs, each pair written by one task);
+//! 5. `particles`: each particle sums its pair results in a fixed order (pairs where it is first,
+//!    then pairs where it is second, each in increasing pair index), adds its wall contacts and
+//!    gravity (parallel over particles).
+//!
+//! Stages 5 and 1 of the next step run in one pass. Every sum has a fixed order, so the results
+//! are bit-for-bit the same for any number of threads.
+
+use crate::contacts::{ContactStore, PairOut};
+use crate::law::{ContactForce, ContactGeometry, ContactLaw, ContactState, Partner, StepContext};
+use crate::particles::Particles;
+use crate::walls::{Die, WallId, N_WALLS};
+use glam::DVec3;
+use rayon::prelude::*;
+use std::time::{Duration, Instant};
+
+/// Forces of the walls on one particle.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct WallOut {
+    /// Force of the bottom plate on the particle.
+    pub bottom: DVec3,
+    /// Force of the die wall on the particle.
+    pub cylinder: DVec3,
+    /// Normal (radial, inward) force magnitude of the die wall on the particle.
+    pub cylinder_normal: f64,
+    /// Force of the punch on the particle.
+    pub punch: DVec3,
+    /// Bit w set: in contact with wall w.
+    pub touching: u8,
+}
+
+/// Wall time spent in each stage.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimes {
+    pub integrate: Duration,
+    pub punch: Duration,
+    pub neighbour: Duration,
+    pub pairs: Duration,
+    pub particles: Duration,
+}
+
+impl StageTimes {
+    pub fn total(&self) -> Duration {
+        self.integrate + self.punch + self.neighbour + self.pairs + self.particles
+    }
+    pub fn as_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "integrate_and_particles_s": (self.integrate + self.particles).as_secs_f64(),
+            "punch_s": self.punch.as_secs_f64(),
+            "neighbour_s": self.neighbour.as_secs_f64(),
+            "pairs_s": self.pairs.as_secs_f64(),
+        })
+    }
+}
+
+/// Run-time parameters of the world.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldParams {
+    pub dt: f64,
+    pub gravity: DVec3,
+    /// Verlet skin, m.
+    pub skin: f64,
+    /// Masses are multiplied by this (density scaling); gravity acts on the true mass.
+    pub mass_scale: f64,
+}
+
+pub struct World<L: ContactLaw> {
+    pub particles: Particles,
+    pub die: Die,
+    pub law: L,
+    pub contacts: ContactStore<L::State>,
+    /// Wall history, `N_WALLS` per particle: index `N_WALLS * i + wall`.
+    pub wall_state: Vec<L::State>,
+    pub wall_out: Vec<WallOut>,
+    pub params: WorldParams,
+    pub time: f64,
+    pub step: u64,
+    pub temperature: f64,
+    pub dtemperature_dt: f64,
+    /// Positions at the last neighbour-list build.
+    pub ref_pos: Vec<DVec3>,
+    pub rebuilds: u64,
+    /// Carried states that found no pair at a rebuild (a correctness alarm; stays 0).
+    pub lost_states: u64,
+    pub times: StageTimes,
+    forces_valid: bool,
+    needs_rebuild: bool,
+}
+
+#[derive(Clone, Copy)]
+struct SyncPtr<T>(*mut T);
+unsafe impl<T> Send for SyncPtr<T> {}
+unsafe impl<T> Sync for SyncPtr<T> {}
+impl<T> SyncPtr<T> {
+    /// # Safety
+    /// `i` in bounds, and no other thread touches element `i` meanwhile.
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn at(&self, i: usize) -> &mut T {
+        &mut *self.0.add(i)
+    }
+}
+
+/// Calls `f` on disjoint index ranges covering 0..n, in parallel when the pool has threads.
+fn par_ranges(n: usize, min_chunk: usize, f: impl Fn(std::ops::Range<usize>) + Sync) {
+    let threads = rayon::current_num_threads();
+    if threads <= 1 || n < 2 * min_chunk {
+        f(0..n);
+        return;
+    }
+    let chunks = (threads * 4).min(n.div_ceil(min_chunk)).max(1);
+    let size = n.div_ceil(chunks);
+    (0..chunks).into_par_iter().for_each(|c| {
+        let lo = c * size;
+        let hi = ((c + 1) * size).min(n);
+        if lo < hi {
+            f(lo..hi)
+        }
+    });
+}
+
+impl<L: ContactLaw> World<L> {
+    /// A world; `params.mass_scale` must be positive and finite (input checks say so to the user).
+    pub fn new(particles: Particles, die: Die, law: L, params: WorldParams) -> Self {
+        assert!(params.mass_scale.is_finite() && params.mass_scale > 0.0, "mass_scale must be positive");
+        let mut particles = particles;
+        if params.mass_scale != 1.0 {
+            particles.scale_mass(params.mass_scale);
+        }
+        let n = particles.len();
+        World {
+            particles,
+            die,
+            law,
+            contacts: ContactStore::default(),
+            wall_state: vec![L::State::default(); N_WALLS * n],
+            wall_out: vec![WallOut::default(); n],
+            params,
+            time: 0.0,
+            step: 0,
+            temperature: 293.0,
+            dtemperature_dt: 0.0,
+            ref_pos: Vec::new(),
+            rebuilds: 0,
+            lost_states: 0,
+            times: StageTimes::default(),
+            forces_valid: false,
+            needs_rebuild: true,
+        }
+    }
+
+    pub fn context(&self) -> StepContext {
+        StepContext { dt: self.params.dt, time: self.time, temperature: self.temperature, dtemperature_dt: self.dtemperature_dt }
+    }
+
+    /// Call after changing particles, walls or the punch from outside: forces are recomputed
+    /// (and the pair list rebuilt) before the next step.
+    pub fn invalidate(&mut self) {
+        self.forces_valid = false;
+        self.needs_rebuild = true;
+    }
+
+    /// Forces at the current positions (valid after `run` or `compute_forces`).
+    pub fn compute_forces(&mut self) {
+        if self.needs_rebuild {
+            self.rebuild();
+        }
+        self.pair_stage();
+        self.particle_stage(false);
+        self.measure_punch();
+        self.forces_valid = true;
+    }
+
+    /// Advances `nsteps` steps. Before and after, positions, velocities and forces refer to the
+    /// same time; `run(a)` then `run(b)` gives bit-for-bit the state of `run(a + b)`.
+    pub fn run(&mut self, nsteps: u64) {
+        if nsteps == 0 {
+            return;
+        }
+        if !self.forces_valid {
+            self.compute_forces();
+        }
+        // first half-kick and drift of the first step
+        let t0 = Instant::now();
+        self.first_kick_drift();
+        self.times.integrate += t0.elapsed();
+        for s in 0..nsteps {
+            let t0 = Instant::now();
+            self.advance_punch();
+            let t1 = Instant::now();
+            self.times.punch += t1 - t0;
+            self.time += self.params.dt;
+            self.step += 1;
+            if self.needs_rebuild {
+                self.rebuild();
+            }
+            let t2 = Instant::now();
+            self.pair_stage();
+            let t3 = Instant::now();
+            self.times.pairs += t3 - t2;
+            self.particle_stage(s + 1 < nsteps);
+            self.measure_punch();
+            self.times.particles += t3.elapsed();
+        }
+    }
+
+    fn advance_punch(&mut self) {
+        let area = self.die.area();
+        let (t, dt) = (self.time, self.params.dt);
+        if let Some(p) = self.die.punch.as_mut() {
+            p.advance(t, dt, area);
+        }
+    }
+
+    fn measure_punch(&mut self) {
+        if let Some(p) = self.die.punch.as_mut() {
+            // fixed-order sum of the punch's reactions
+            let mut f = 0.0;
+            for w in &self.wall_out {
+                f -= w.punch.z;
+            }
+            p.force = f;
+        }
+    }
+
+    fn first_kick_drift(&mut self) {
+        let dt = self.params.dt;
+        let half = 0.5 * dt;
+        let skin2 = 0.25 * self.params.skin * self.params.skin;
+        let n = self.particles.len();
+        let p = &mut self.particles;
+        let pos = SyncPtr(p.pos.as_mut_ptr());
+        let vel = SyncPtr(p.vel.as_mut_ptr());
+        let om = SyncPtr(p.omega.as_mut_ptr());
+        let (force, torque, im, ii) = (&p.force, &p.torque, &p.inv_mass, &p.inv_inertia);
+        let refp = &self.ref_pos;
+        let moved = std::sync::atomic::AtomicBool::new(false);
+        par_ranges(n, 256, |r| {
+            let mut far = false;
+            for i in r {
+                // SAFETY: each index is visited by exactly one range
+                unsafe {
+                    let v = vel.at(i);
+                    *v += half * im[i] * force[i];
+                    *om.at(i) += half * ii[i] * torque[i];
+                    let x = pos.at(i);
+                    *x += dt * *v;
+                    far |= (*x - refp[i]).length_squared() > skin2;
+                }
+            }
+            if far {
+                moved.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        });
+        if moved.into_inner() {
+            self.needs_rebuild = true;
+        }
+    }
+
+    fn pair_stage(&mut self) {
+        let ctx = self.context();
+        let law = &self.law;
+        let max_gap = law.max_gap();
+        let p = &self.particles;
+        let (pos, vel, om, rad, mass, mat) = (&p.pos[..], &p.vel[..], &p.omega[..], &p.radius[..], &p.mass[..], &p.material[..]);
+        let c = &mut self.contacts;
+        let pairs = &c.pairs[..];
+        let state = SyncPtr(c.state.as_mut_ptr());
+        let out = SyncPtr(c.out.as_mut_ptr());
+        par_ranges(pairs.len(), 512, |r| {
+            for k in r {
+                let [i, j] = pairs[k];
+                let (i, j) = (i as usize, j as usize);
+                // SAFETY: indices come from the pair list built for these arrays; k is unique to this range
+                unsafe {
+                    let (xi, xj) = (*pos.get_unchecked(i), *pos.get_unchecked(j));
+                    let (ri, rj) = (*rad.get_unchecked(i), *rad.get_unchecked(j));
+                    let d = xj - xi;
+                    let d2 = d.length_squared();
+                    let rs = ri + rj;
+                    let reach = rs + max_gap;
+                    let st = state.at(k);
+                    let o = out.at(k);
+                    if d2 >= reach * reach {
+                        if !st.is_fresh() {
+                            *st = L::State::default();
+                        }
+                        *o = PairOut::default();
+                        continue;
+                    }
+                    let dist = d2.sqrt();
+                    let n = d * (1.0 / dist);
+                    let u = rs - dist;
+                    let h = 0.5 * u;
+                    let (ai, aj) = (ri - h, rj - h);
+                    let (mi, mj) = (*mass.get_unchecked(i), *mass.get_unchecked(j));
+                    let v_rel =
+                        *vel.get_unchecked(i) - *vel.get_unchecked(j) + (ai * *om.get_unchecked(i) + aj * *om.get_unchecked(j)).cross(n);
+                    let g = ContactGeometry {
+                        overlap: u,
+                        normal: n,
+                        v_rel,
+                        r_eff: ri * rj / rs,
+                        m_eff: mi * mj / (mi + mj),
+                        r_i: ri,
+                        r_j: rj,
+                        mat_i: *mat.get_unchecked(i),
+                        mat_j: *mat.get_unchecked(j),
+                        partner: Partner::Particle,
+                    };
+                    let cf: ContactForce = law.force(&g, st, &ctx);
+                    *o = PairOut { f: cf.on_i(n), c: n.cross(cf.tangential), h };
+                }
+            }
+        });
+    }
+
+    /// Accumulates forces, wall contacts and gravity; then the second half-kick, and when
+    /// `continue_step`, the first half-kick and drift of the next step.
+    fn particle_stage(&mut self, continue_step: bool) {
+        let ctx = self.context();
+        let dt = self.params.dt;
+        let half = 0.5 * dt;
+        let skin2 = 0.25 * self.params.skin * self.params.skin;
+        let gscale = self.params.gravity / self.params.mass_scale;
+        let law = &self.law;
+        let max_gap = law.max_gap();
+        let die = &self.die;
+        let (zb, rc, wall_mat) = (die.bottom_z, die.radius, die.material);
+        let punch = die.punch.as_ref().map(|p| (p.z, p.v));
+        let n = self.particles.len();
+        let c = &self.contacts;
+        let (first, second_off, second, out) = (&c.first[..], &c.second_off[..], &c.second[..], &c.out[..]);
+        let p = &mut self.particles;
+        let pos = SyncPtr(p.pos.as_mut_ptr());
+        let vel = SyncPtr(p.vel.as_mut_ptr());
+        let om = SyncPtr(p.omega.as_mut_ptr());
+        let force = SyncPtr(p.force.as_mut_ptr());
+        let torque = SyncPtr(p.torque.as_mut_ptr());
+        let (rad, mass, im, ii, mat) = (&p.radius[..], &p.mass[..], &p.inv_mass[..], &p.inv_inertia[..], &p.material[..]);
+        let wstate = SyncPtr(self.wall_state.as_mut_ptr());
+        let wout = SyncPtr(self.wall_out.as_mut_ptr());
+        let refp = &self.ref_pos[..];
+        let moved = std::sync::atomic::AtomicBool::new(false);
+        // inside `run` (forces valid from the previous step) the second half-kick completes the step;
+        // `compute_forces` alone only evaluates forces
+        let do_kick = self.forces_valid;
+        par_ranges(n, 128, |r| {
+            let mut far = false;
+            for i in r {
+                // SAFETY: particle i is visited by exactly one range; pair data is read-only here
+                unsafe {
+                    let ri = *rad.get_unchecked(i);
+                    let mi = *mass.get_unchecked(i);
+                    let mut f = mi * gscale;
+                    let mut t = DVec3::ZERO;
+                    for k in *first.get_unchecked(i)..*first.get_unchecked(i + 1) {
+                        let o = out.get_unchecked(k as usize);
+                        f += o.f;
+                        t += (ri - o.h) * o.c;
+                    }
+                    for m in *second_off.get_unchecked(i)..*second_off.get_unchecked(i + 1) {
+                        let o = out.get_unchecked(*second.get_unchecked(m as usize) as usize);
+                        f -= o.f;
+                        t += (ri - o.h) * o.c;
+                    }
+                    // walls
+                    let x = *pos.at(i);
+                    let v = *vel.at(i);
+                    let w = *om.at(i);
+                    let mut wo = WallOut::default();
+                    let wall = |id: WallId, u: f64, nrm: DVec3, vw: DVec3, f: &mut DVec3, t: &mut DVec3| -> DVec3 {
+                        let arm = ri - u;
+                        let g = ContactGeometry {
+                            overlap: u,
+                            normal: nrm,
+                            v_rel: v + (arm * w).cross(nrm) - vw,
+                            r_eff: ri,
+                            m_eff: mi,
+                            r_i: ri,
+                            r_j: f64::INFINITY,
+                            mat_i: *mat.get_unchecked(i),
+                            mat_j: wall_mat,
+                            partner: Partner::Wall(id),
+                        };
+                        let cf = law.force(&g, wstate.at(N_WALLS * i + id as usize), &ctx);
+                        let fi = cf.on_i(nrm);
+                        *f += fi;
+                        *t += arm * nrm.cross(cf.tangential);
+                        fi
+                    };
+                    let reset = |id: WallId| {
+                        let s = wstate.at(N_WALLS * i + id as usize);
+                        if !s.is_fresh() {
+                            *s = L::State::default();
+                        }
+                    };
+                    // bottom plate
+                    let u = ri - (x.z - zb);
+                    if u > -max_gap {
+                        wo.bottom = wall(WallId::Bottom, u, DVec3::NEG_Z, DVec3::ZERO, &mut f, &mut t);
+                        wo.touching |= 1;
+                    } else {
+                        reset(WallId::Bottom);
+                    }
+                    // die wall
+                    let rho2 = x.x * x.x + x.y * x.y;
+                    let inner = rc - ri - max_gap;
+                    if inner <= 0.0 || rho2 > inner * inner {
+                        let rho = rho2.sqrt();
+                        let u = ri + rho - rc;
+                        if u > -max_gap && rho > 0.0 {
+                            let nrm = DVec3::new(x.x / rho, x.y / rho, 0.0);
+                            let fw = wall(WallId::Cylinder, u, nrm, DVec3::ZERO, &mut f, &mut t);
+                            wo.cylinder = fw;
+                            wo.cylinder_normal = -fw.dot(nrm);
+                            wo.touching |= 2;
+                        } else {
+                            reset(WallId::Cylinder);
+                        }
+                    } else {
+                        reset(WallId::Cylinder);
+                    }
+                    // punch
+                    match punch {
+                        Some((zp, vp)) => {
+                            let u = ri - (zp - x.z);
+                            if u > -max_gap {
+                                wo.punch = wall(WallId::Punch, u, DVec3::Z, DVec3::new(0.0, 0.0, vp), &mut f, &mut t);
+                                wo.touching |= 4;
+                            } else {
+                                reset(WallId::Punch);
+                            }
+                        }
+                        None => reset(WallId::Punch),
+                    }
+                    *wout.at(i) = wo;
+                    *force.at(i) = f;
+                    *torque.at(i) = t;
+                    let (imi, iii) = (*im.get_unchecked(i), *ii.get_unchecked(i));
+                    if do_kick {
+                        // second half-kick of this step
+                        *vel.at(i) += half * imi * f;
+                        *om.at(i) += half * iii * t;
+                    }
+                    if continue_step {
+                        // first half-kick and drift of the next step
+                        let v = vel.at(i);
+                        *v += half * imi * f;
+                        *om.at(i) += half * iii * t;
+                        let x = pos.at(i);
+                        *x += dt * *v;
+                        far |= (*x - *refp.get_unchecked(i)).length_squared() > skin2;
+                    }
+                }
+            }
+            if far {
+                moved.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        });
+        if moved.into_inner() {
+            self.needs_rebuild = true;
+        }
+    }
+
+    /// Sorts the particles by cell, rebuilds the pair list and merges the contact states.
+    pub fn rebuild(&mut self) {
+        let t0 = Instant::now();
+        let n = self.particles.len();
+        self.needs_rebuild = false;
+        self.rebuilds += 1;
+        if n == 0 {
+            self.contacts.install(0, Vec::new(), &[]);
+            self.ref_pos.clear();
+            return;
+        }
+        let cut_extra = self.law.max_gap() + self.params.skin;
+        let cell = 2.0 * self.particles.r_max() + cut_extra;
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for x in &self.particles.pos {
+            lo = lo.min(*x);
+            hi = hi.max(*x);
+        }
+        let dims = ((hi - lo) / cell).floor().as_uvec3() + glam::UVec3::ONE;
+        let (nx, ny, nz) = (dims.x as usize, dims.y as usize, dims.z as usize);
+        let ncell = nx * ny * nz;
+        let cell_of = |x: DVec3| -> usize {
+            let c = ((x - lo) / cell).floor();
+            let cx = (c.x as usize).min(nx - 1);
+            let cy = (c.y as usize).min(ny - 1);
+            let cz = (c.z as usize).min(nz - 1);
+            (cz * ny + cy) * nx + cx
+        };
+        let cells: Vec<usize> = self.particles.pos.iter().map(|&x| cell_of(x)).collect();
+        // counting sort by cell (stable)
+        let mut start = vec![0u32; ncell + 1];
+        for &c in &cells {
+            start[c + 1] += 1;
+        }
+        for c in 0..ncell {
+            start[c + 1] += start[c];
+        }
+        let mut fill = start.clone();
+        let mut order = vec![0u32; n];
+        for (i, &c) in cells.iter().enumerate() {
+            order[fill[c] as usize] = i as u32;
+            fill[c] += 1;
+        }
+        let identity = order.iter().enumerate().all(|(k, &o)| k as u32 == o);
+        let carry = if identity {
+            self.contacts.carry(None)
+        } else {
+            let mut new_of_old = vec![0u32; n];
+            for (k, &o) in order.iter().enumerate() {
+                new_of_old[o as usize] = k as u32;
+            }
+            let carry = self.contacts.carry(Some(&new_of_old));
+            self.particles.permute(&order);
+            let ws: Vec<L::State> =
+                order.iter().flat_map(|&o| (0..N_WALLS).map(move |w| (o as usize) * N_WALLS + w)).map(|k| self.wall_state[k]).collect();
+            self.wall_state = ws;
+            let wo: Vec<WallOut> = order.iter().map(|&o| self.wall_out[o as usize]).collect();
+            self.wall_out = wo;
+            carry
+        };
+        // pairs from the 27 neighbouring cells, in increasing cell (hence particle) index
+        let pos = &self.particles.pos;
+        let rad = &self.particles.radius;
+        let mut pairs: Vec<[u32; 2]> = Vec::with_capacity(self.contacts.pairs.len().max(8 * n));
+        for i in 0..n {
+            let c = cell_of(pos[i]);
+            let (cx, cy, cz) = (c % nx, (c / nx) % ny, c / (nx * ny));
+            let (xi, ri) = (pos[i], rad[i]);
+            for z in cz.saturating_sub(1)..(cz + 2).min(nz) {
+                for y in cy.saturating_sub(1)..(cy + 2).min(ny) {
+                    let row = (z * ny + y) * nx;
+                    let (x0, x1) = (cx.saturating_sub(1), (cx + 2).min(nx));
+                    let (a, b) = (start[row + x0] as usize, start[row + x1] as usize);
+                    for j in a.max(i + 1)..b {
+                        let reach = ri + rad[j] + cut_extra;
+                        if (pos[j] - xi).length_squared() < reach * reach {
+                            pairs.push([i as u32, j as u32]);
+                        }
+                    }
+                }
+            }
+        }
+        self.lost_states += self.contacts.install(n, pairs, &carry) as u64;
+        self.ref_pos = self.particles.pos.clone();
+        self.times.neighbour += t0.elapsed();
+    }
+}
