@@ -1,5 +1,41 @@
 //! sinterscale-md: the atomistic scale. EAM molecular dynamics in LAMMPS metal units
 //! (Å, eV, ps, amu, K, bar), agreeing with LAMMPS to round-off.
+//!
+//! The pieces, bottom up: [`eam`] reads setfl/funcfl files into LAMMPS's spline tables;
+//! [`system`] holds the atoms as flat arrays in a [`system::SimBox`]; [`lattice`] builds
+//! supercells and point defects; [`neighbor`] makes cell + Verlet half lists; [`force`] is the
+//! EAM kernel (deterministic for any thread count); [`io`] reads and writes LAMMPS data files,
+//! dumps and extended XYZ.
+
+// Index loops over the three Cartesian components read better than iterator chains here.
+#![allow(clippy::needless_range_loop)]
 
 pub mod bicrystal;
+pub mod eam;
+pub mod force;
+pub mod io;
+pub mod lattice;
 pub mod msd;
+pub mod neighbor;
+pub mod properties;
+pub mod system;
+
+pub use sinterscale_core::InputError;
+
+/// Errors of the MD engine: bad input files, or a setup that cannot run.
+#[derive(Debug, thiserror::Error)]
+pub enum MdError {
+    #[error(transparent)]
+    Input(#[from] InputError),
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// Where the shared reference files live: `$SINTERSCALE_SHARED`, else `../shared` beside the
+/// workspace root.
+pub fn shared_dir() -> std::path::PathBuf {
+    match std::env::var_os("SINTERSCALE_SHARED") {
+        Some(p) => p.into(),
+        None => std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared"),
+    }
+}

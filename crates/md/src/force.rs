@@ -1,0 +1,523 @@
+//! The EAM force kernel.
+//!
+//! Three passes over the half neighbour list, as LAMMPS's `PairEAM::compute`: densities ρ̄_i,
+//! embedding F(ρ̄_i) and F'(ρ̄_i), then pair forces ψ' = F'_i ρ'_j + F'_j ρ'_i + φ'. Lookups are
+//! LAMMPS's: p = r/dr + 1, m = min(trunc p, nr − 1), u = min(p − m, 1); F continues linearly
+//! beyond ρ_max; pairs count iff r² < rc².
+//!
+//! Tables are packed per ordered type pair (t_i, t_j) and interval m: the density pass reads one
+//! 64-byte line (ρ_{t_j} and ρ_{t_i} value coefficients), the force pass one 128-byte block
+//! (ρ'_{t_i}, ρ'_{t_j}, (rφ)' and rφ).
+//!
+//! Determinism: with one thread the pass scatters into j directly; with several, each chunk of
+//! atoms computes its own rows in parallel and stores the per-pair contribution that belongs to
+//! j, and a second parallel pass gathers those through the transposed list. Each atom's sum is
+//! formed in the same order both ways (incoming pairs in increasing pair index, then the own row
+//! summed from zero, then the two added), and energies and virials are summed per fixed chunk of
+//! atoms and then over chunks in order, so the results are bit-for-bit identical for any number
+//! of threads.
+
+use crate::eam::EamTables;
+use crate::neighbor::NeighborList;
+use crate::system::System;
+use crate::MdError;
+use rayon::prelude::*;
+
+/// Atoms per chunk for partial sums (fixed: independent of the thread count).
+pub const CHUNK: usize = 256;
+
+#[repr(C, align(64))]
+#[derive(Clone, Copy, Debug, Default)]
+struct Line8([f64; 8]);
+
+#[repr(C, align(128))]
+#[derive(Clone, Copy, Debug, Default)]
+struct Line16([f64; 16]);
+
+/// An EAM potential bound to the simulation's types.
+#[derive(Debug, Clone)]
+pub struct Eam {
+    pub tables: EamTables,
+    /// Element index of each simulation type.
+    pub type_elem: Vec<usize>,
+    nt: usize,
+    nr: usize,
+    nrho: usize,
+    rdr: f64,
+    rdrho: f64,
+    rhomax: f64,
+    cutsq: f64,
+    emb: Vec<Line8>,
+    rho_tab: Vec<Line8>,
+    frc_tab: Vec<Line16>,
+}
+
+/// What a force evaluation returns besides the forces (written into `System::f`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ForceOutput {
+    /// Potential energy, eV (when energy was requested).
+    pub energy: f64,
+    /// Virial Σ_pairs d_a d_b f/r, eV: xx, yy, zz, xy, xz, yz (when requested).
+    pub virial: [f64; 6],
+}
+
+/// Scratch arrays reused between evaluations.
+#[derive(Debug, Clone, Default)]
+pub struct Workspace {
+    pub rho: Vec<f64>,
+    pub fp: Vec<f64>,
+    pair_b: Vec<f64>,
+    pair_f: Vec<f64>,
+}
+
+#[derive(Clone, Copy)]
+struct SyncPtr<T>(*mut T);
+unsafe impl<T> Send for SyncPtr<T> {}
+unsafe impl<T> Sync for SyncPtr<T> {}
+impl<T> SyncPtr<T> {
+    #[inline(always)]
+    fn get(self) -> *mut T {
+        self.0
+    }
+}
+
+impl Eam {
+    /// Binds the tables to simulation types: `type_elem[t]` is the element of type t.
+    pub fn new(tables: EamTables, type_elem: Vec<usize>) -> Result<Eam, MdError> {
+        let ne = tables.elements.len();
+        if let Some(&bad) = type_elem.iter().find(|&&e| e >= ne) {
+            return Err(MdError::Invalid(format!("element index {bad} out of range ({ne} elements)")));
+        }
+        let nt = type_elem.len();
+        let (nr, nrho) = (tables.nr, tables.nrho);
+        let mut emb = vec![Line8::default(); nt * (nrho + 1)];
+        for (t, &e) in type_elem.iter().enumerate() {
+            for m in 1..=nrho {
+                let c = tables.frho[e][m];
+                emb[t * (nrho + 1) + m].0[..7].copy_from_slice(&c);
+            }
+        }
+        let mut rho_tab = vec![Line8::default(); nt * nt * (nr + 1)];
+        let mut frc_tab = vec![Line16::default(); nt * nt * (nr + 1)];
+        for ti in 0..nt {
+            for tj in 0..nt {
+                let (ei, ej) = (type_elem[ti], type_elem[tj]);
+                let tt = ti * nt + tj;
+                let z = EamTables::z2r_index(ei, ej);
+                for m in 1..=nr {
+                    let (ri, rj, zc) = (tables.rhor[ei][m], tables.rhor[ej][m], tables.z2r[z][m]);
+                    let l = &mut rho_tab[tt * (nr + 1) + m].0;
+                    l[0..4].copy_from_slice(&rj[3..7]); // ρ_{t_j}: density at i
+                    l[4..8].copy_from_slice(&ri[3..7]); // ρ_{t_i}: density at j
+                    let f = &mut frc_tab[tt * (nr + 1) + m].0;
+                    f[0..3].copy_from_slice(&ri[0..3]); // rhoip
+                    f[3..6].copy_from_slice(&rj[0..3]); // rhojp
+                    f[6..9].copy_from_slice(&zc[0..3]); // z2p
+                    f[9..13].copy_from_slice(&zc[3..7]); // z2
+                }
+            }
+        }
+        Ok(Eam {
+            nt,
+            nr,
+            nrho,
+            rdr: 1.0 / tables.dr,
+            rdrho: 1.0 / tables.drho,
+            rhomax: tables.rhomax,
+            cutsq: tables.cut * tables.cut,
+            tables,
+            type_elem,
+            emb,
+            rho_tab,
+            frc_tab,
+        })
+    }
+
+    /// Binds by element names (simulation type t has species `names[t]`).
+    pub fn for_species(tables: EamTables, names: &[String]) -> Result<Eam, MdError> {
+        let map = tables.map_elements(names)?;
+        Eam::new(tables, map)
+    }
+
+    pub fn cutoff(&self) -> f64 {
+        self.tables.cut
+    }
+
+    /// Embedding energy and derivative at density rho for type t.
+    #[inline(always)]
+    fn embed(&self, t: usize, rho: f64) -> (f64, f64) {
+        let mut p = rho * self.rdrho + 1.0;
+        let m = (p as usize).clamp(1, self.nrho - 1);
+        p -= m as f64;
+        p = p.min(1.0);
+        // SAFETY: t < nt and 1 <= m <= nrho - 1 index inside emb.
+        let c = unsafe { &self.emb.get_unchecked(t * (self.nrho + 1) + m).0 };
+        let fp = (c[0] * p + c[1]) * p + c[2];
+        let mut phi = ((c[3] * p + c[4]) * p + c[5]) * p + c[6];
+        if rho > self.rhomax {
+            phi += fp * (rho - self.rhomax);
+        }
+        (phi, fp)
+    }
+
+    #[inline(always)]
+    fn lookup(&self, r: f64) -> (usize, f64) {
+        let mut p = r * self.rdr + 1.0;
+        let m = (p as usize).min(self.nr - 1);
+        p -= m as f64;
+        (m, p.min(1.0))
+    }
+
+    /// Forces into `sys.f`; energy and virial when `ev`. The list must be current.
+    pub fn compute(&self, sys: &mut System, nl: &mut NeighborList, ws: &mut Workspace, ev: bool) -> ForceOutput {
+        let par = rayon::current_num_threads() > 1 && sys.len() >= 2 * CHUNK;
+        if par {
+            nl.ensure_transposed();
+        }
+        if ev {
+            self.compute_impl::<true>(sys, nl, ws, par)
+        } else {
+            self.compute_impl::<false>(sys, nl, ws, par)
+        }
+    }
+
+    fn compute_impl<const EV: bool>(&self, sys: &mut System, nl: &NeighborList, ws: &mut Workspace, par: bool) -> ForceOutput {
+        let n = sys.len();
+        assert_eq!(nl.start.len(), n + 1, "neighbour list does not match the system");
+        let shifts = nl.shift_table(&sys.bx);
+        ws.rho.clear();
+        ws.rho.resize(n, 0.0);
+        ws.fp.resize(n, 0.0);
+        let nchunks = n.div_ceil(CHUNK);
+        let x = &sys.x;
+        let typ = &sys.typ;
+        // ---- density ----
+        if par {
+            ws.pair_b.resize(nl.pairs(), 0.0);
+            let pb = SyncPtr(ws.pair_b.as_mut_ptr());
+            ws.rho.par_chunks_mut(CHUNK).enumerate().for_each(|(c, rho_c)| {
+                for (o, r) in rho_c.iter_mut().enumerate() {
+                    let i = c * CHUNK + o;
+                    *r = self.rho_row::<false>(i, x, typ, nl, &shifts, std::ptr::null_mut(), pb.get());
+                }
+            });
+            let pb = &ws.pair_b;
+            ws.rho.par_chunks_mut(CHUNK).enumerate().for_each(|(c, rho_c)| {
+                for (o, r) in rho_c.iter_mut().enumerate() {
+                    let j = c * CHUNK + o;
+                    let mut inc = 0.0;
+                    for e in nl.in_start[j]..nl.in_start[j + 1] {
+                        // SAFETY: entries of the transposed list index valid atoms and pairs.
+                        let (i, k) = unsafe { *nl.in_ik.get_unchecked(e as usize) };
+                        let (i, k) = (i as usize, k as usize);
+                        let sh = unsafe { shifts.get_unchecked(*nl.s.get_unchecked(k) as usize) };
+                        let (xi, xj) = unsafe { (x.get_unchecked(i), x.get_unchecked(j)) };
+                        let d0 = xi[0] - xj[0] - sh[0];
+                        let d1 = xi[1] - xj[1] - sh[1];
+                        let d2 = xi[2] - xj[2] - sh[2];
+                        if d0 * d0 + d1 * d1 + d2 * d2 < self.cutsq {
+                            inc += unsafe { *pb.get_unchecked(k) };
+                        }
+                    }
+                    *r += inc;
+                }
+            });
+        } else {
+            let rp = ws.rho.as_mut_ptr();
+            for i in 0..n {
+                let own = self.rho_row::<true>(i, x, typ, nl, &shifts, rp, std::ptr::null_mut());
+                // SAFETY: i < n.
+                unsafe { *rp.add(i) += own };
+            }
+        }
+        // ---- embedding ----
+        let mut e_embed = vec![0.0f64; nchunks];
+        {
+            let rho = &ws.rho;
+            let body = |(c, (fp_c, e)): (usize, (&mut [f64], &mut f64))| {
+                let mut acc = 0.0;
+                for (o, fpv) in fp_c.iter_mut().enumerate() {
+                    let i = c * CHUNK + o;
+                    let (phi, fp) = self.embed(typ[i] as usize, rho[i]);
+                    *fpv = fp;
+                    if EV {
+                        acc += phi;
+                    }
+                }
+                *e = acc;
+            };
+            if par {
+                ws.fp.par_chunks_mut(CHUNK).zip(e_embed.par_iter_mut()).enumerate().for_each(body);
+            } else {
+                ws.fp.chunks_mut(CHUNK).zip(e_embed.iter_mut()).enumerate().for_each(body);
+            }
+        }
+        // ---- forces ----
+        let mut partial = vec![(0.0f64, [0.0f64; 6]); nchunks];
+        let fp = &ws.fp;
+        if par {
+            ws.pair_f.resize(nl.pairs(), 0.0);
+            let pf = SyncPtr(ws.pair_f.as_mut_ptr());
+            sys.f.par_chunks_mut(CHUNK).zip(partial.par_iter_mut()).enumerate().for_each(|(c, (f_c, part))| {
+                let mut e = 0.0;
+                let mut w = [0.0; 6];
+                for (o, fi) in f_c.iter_mut().enumerate() {
+                    let i = c * CHUNK + o;
+                    *fi = self.force_row::<false, EV>(i, x, typ, fp, nl, &shifts, std::ptr::null_mut(), pf.get(), &mut e, &mut w);
+                }
+                *part = (e, w);
+            });
+            let pf = &ws.pair_f;
+            sys.f.par_chunks_mut(CHUNK).enumerate().for_each(|(c, f_c)| {
+                for (o, fj) in f_c.iter_mut().enumerate() {
+                    let j = c * CHUNK + o;
+                    let mut inc = [0.0f64; 3];
+                    for e in nl.in_start[j]..nl.in_start[j + 1] {
+                        // SAFETY: as above.
+                        let (i, k) = unsafe { *nl.in_ik.get_unchecked(e as usize) };
+                        let (i, k) = (i as usize, k as usize);
+                        let sh = unsafe { shifts.get_unchecked(*nl.s.get_unchecked(k) as usize) };
+                        let (xi, xj) = unsafe { (x.get_unchecked(i), x.get_unchecked(j)) };
+                        let d0 = xi[0] - xj[0] - sh[0];
+                        let d1 = xi[1] - xj[1] - sh[1];
+                        let d2 = xi[2] - xj[2] - sh[2];
+                        if d0 * d0 + d1 * d1 + d2 * d2 < self.cutsq {
+                            let fpair = unsafe { *pf.get_unchecked(k) };
+                            inc[0] -= d0 * fpair;
+                            inc[1] -= d1 * fpair;
+                            inc[2] -= d2 * fpair;
+                        }
+                    }
+                    *fj = [inc[0] + fj[0], inc[1] + fj[1], inc[2] + fj[2]];
+                }
+            });
+        } else {
+            for f in sys.f.iter_mut() {
+                *f = [0.0; 3];
+            }
+            let fptr = sys.f.as_mut_ptr();
+            for (c, part) in partial.iter_mut().enumerate() {
+                let mut e = 0.0;
+                let mut w = [0.0; 6];
+                for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                    let own = self.force_row::<true, EV>(i, x, typ, fp, nl, &shifts, fptr, std::ptr::null_mut(), &mut e, &mut w);
+                    // SAFETY: i < n.
+                    let fi = unsafe { &mut *fptr.add(i) };
+                    *fi = [fi[0] + own[0], fi[1] + own[1], fi[2] + own[2]];
+                }
+                *part = (e, w);
+            }
+        }
+        let mut out = ForceOutput::default();
+        if EV {
+            let mut e = 0.0;
+            for v in &e_embed {
+                e += v;
+            }
+            let mut w = [0.0; 6];
+            for (pe, pw) in &partial {
+                e += pe;
+                for a in 0..6 {
+                    w[a] += pw[a];
+                }
+            }
+            out.energy = e;
+            out.virial = w;
+        }
+        out
+    }
+
+    /// Density row of atom i: returns Σ_j ρ_{t_j}(r) over its own pairs (from zero). With
+    /// SCATTER, adds ρ_{t_i}(r) into rho[j]; otherwise stores it in pair_b[k].
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn rho_row<const SCATTER: bool>(
+        &self,
+        i: usize,
+        x: &[[f64; 3]],
+        typ: &[u32],
+        nl: &NeighborList,
+        shifts: &[[f64; 3]],
+        rho: *mut f64,
+        pair_b: *mut f64,
+    ) -> f64 {
+        // SAFETY: the neighbour list was built for this system: every j < n, every code indexes
+        // `shifts`, and pair indices lie in [0, pairs); table indices are in range because
+        // 1 <= m <= nr - 1 and the type pair index is < nt².
+        unsafe {
+            let xi = *x.get_unchecked(i);
+            let row = *typ.get_unchecked(i) as usize * self.nt;
+            let (k0, k1) = (*nl.start.get_unchecked(i) as usize, *nl.start.get_unchecked(i + 1) as usize);
+            let mut own = 0.0;
+            for k in k0..k1 {
+                let j = *nl.j.get_unchecked(k) as usize;
+                let sh = shifts.get_unchecked(*nl.s.get_unchecked(k) as usize);
+                let xj = x.get_unchecked(j);
+                let d0 = xi[0] - xj[0] - sh[0];
+                let d1 = xi[1] - xj[1] - sh[1];
+                let d2 = xi[2] - xj[2] - sh[2];
+                let rsq = d0 * d0 + d1 * d1 + d2 * d2;
+                if rsq < self.cutsq {
+                    let (m, p) = self.lookup(rsq.sqrt());
+                    let tt = row + *typ.get_unchecked(j) as usize;
+                    let c = &self.rho_tab.get_unchecked(tt * (self.nr + 1) + m).0;
+                    own += ((c[0] * p + c[1]) * p + c[2]) * p + c[3];
+                    let b = ((c[4] * p + c[5]) * p + c[6]) * p + c[7];
+                    if SCATTER {
+                        *rho.add(j) += b;
+                    } else {
+                        *pair_b.add(k) = b;
+                    }
+                }
+            }
+            own
+        }
+    }
+
+    /// Force row of atom i: returns its own force sum (from zero). With SCATTER, subtracts the
+    /// pair force from f[j]; otherwise stores the scalar in pair_f[k].
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn force_row<const SCATTER: bool, const EV: bool>(
+        &self,
+        i: usize,
+        x: &[[f64; 3]],
+        typ: &[u32],
+        fp: &[f64],
+        nl: &NeighborList,
+        shifts: &[[f64; 3]],
+        f: *mut [f64; 3],
+        pair_f: *mut f64,
+        e: &mut f64,
+        w: &mut [f64; 6],
+    ) -> [f64; 3] {
+        // SAFETY: as in rho_row.
+        unsafe {
+            let xi = *x.get_unchecked(i);
+            let fpi = *fp.get_unchecked(i);
+            let row = *typ.get_unchecked(i) as usize * self.nt;
+            let (k0, k1) = (*nl.start.get_unchecked(i) as usize, *nl.start.get_unchecked(i + 1) as usize);
+            let mut own = [0.0f64; 3];
+            for k in k0..k1 {
+                let j = *nl.j.get_unchecked(k) as usize;
+                let sh = shifts.get_unchecked(*nl.s.get_unchecked(k) as usize);
+                let xj = x.get_unchecked(j);
+                let d0 = xi[0] - xj[0] - sh[0];
+                let d1 = xi[1] - xj[1] - sh[1];
+                let d2 = xi[2] - xj[2] - sh[2];
+                let rsq = d0 * d0 + d1 * d1 + d2 * d2;
+                if rsq < self.cutsq {
+                    let r = rsq.sqrt();
+                    let (m, p) = self.lookup(r);
+                    let tt = row + *typ.get_unchecked(j) as usize;
+                    let c = &self.frc_tab.get_unchecked(tt * (self.nr + 1) + m).0;
+                    let rhoip = (c[0] * p + c[1]) * p + c[2];
+                    let rhojp = (c[3] * p + c[4]) * p + c[5];
+                    let z2p = (c[6] * p + c[7]) * p + c[8];
+                    let z2 = ((c[9] * p + c[10]) * p + c[11]) * p + c[12];
+                    let recip = 1.0 / r;
+                    let phi = z2 * recip;
+                    let phip = z2p * recip - phi * recip;
+                    let psip = fpi * rhojp + *fp.get_unchecked(j) * rhoip + phip;
+                    let fpair = -psip * recip;
+                    own[0] += d0 * fpair;
+                    own[1] += d1 * fpair;
+                    own[2] += d2 * fpair;
+                    if SCATTER {
+                        let fj = &mut *f.add(j);
+                        fj[0] -= d0 * fpair;
+                        fj[1] -= d1 * fpair;
+                        fj[2] -= d2 * fpair;
+                    } else {
+                        *pair_f.add(k) = fpair;
+                    }
+                    if EV {
+                        *e += phi;
+                        w[0] += d0 * d0 * fpair;
+                        w[1] += d1 * d1 * fpair;
+                        w[2] += d2 * d2 * fpair;
+                        w[3] += d0 * d1 * fpair;
+                        w[4] += d0 * d2 * fpair;
+                        w[5] += d1 * d2 * fpair;
+                    }
+                }
+            }
+            own
+        }
+    }
+
+    /// Per-atom energies e_i = F_i(ρ̄_i) + ½ Σ_j φ_ij (LAMMPS `compute pe/atom`), after a
+    /// `compute` on the same configuration (it reuses the densities in `ws`).
+    pub fn per_atom_energy(&self, sys: &System, nl: &NeighborList, ws: &Workspace) -> Vec<f64> {
+        let n = sys.len();
+        let shifts = nl.shift_table(&sys.bx);
+        let mut e: Vec<f64> = (0..n).map(|i| self.embed(sys.typ[i] as usize, ws.rho[i]).0).collect();
+        for i in 0..n {
+            let row = sys.typ[i] as usize * self.nt;
+            for k in nl.start[i] as usize..nl.start[i + 1] as usize {
+                let j = nl.j[k] as usize;
+                let sh = shifts[nl.s[k] as usize];
+                let d = [sys.x[i][0] - sys.x[j][0] - sh[0], sys.x[i][1] - sys.x[j][1] - sh[1], sys.x[i][2] - sys.x[j][2] - sh[2]];
+                let rsq = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                if rsq < self.cutsq {
+                    let r = rsq.sqrt();
+                    let (m, p) = self.lookup(r);
+                    let c = &self.frc_tab[(row + sys.typ[j] as usize) * (self.nr + 1) + m].0;
+                    let phi = (((c[9] * p + c[10]) * p + c[11]) * p + c[12]) / r;
+                    e[i] += 0.5 * phi;
+                    e[j] += 0.5 * phi;
+                }
+            }
+        }
+        e
+    }
+}
+
+/// A one-off evaluation of a configuration, in atom-id order (for `sinter md eval`).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Evaluation {
+    pub atoms: usize,
+    /// Total potential energy, eV.
+    pub energy: f64,
+    pub ids: Vec<u64>,
+    pub types: Vec<u32>,
+    /// Per-atom energies, eV.
+    pub per_atom_energy: Vec<f64>,
+    /// Forces, eV/Å.
+    pub forces: Vec<[f64; 3]>,
+    /// Virial Σ d_a d_b f/r, eV (xx, yy, zz, xy, xz, yz).
+    pub virial: [f64; 6],
+    /// Pressure tensor including the kinetic part, bar (xx, yy, zz, xy, xz, yz).
+    pub pressure_tensor_bar: [f64; 6],
+    /// Scalar pressure, bar.
+    pub pressure_bar: f64,
+    pub volume: f64,
+}
+
+/// Energy, per-atom energies, forces and pressure of a configuration (the system is wrapped and
+/// reordered internally; results are in id order).
+pub fn evaluate(sys: &System, eam: &Eam) -> Result<Evaluation, MdError> {
+    let mut s = sys.clone();
+    let mut nl = NeighborList::new(eam.cutoff(), 1.0);
+    nl.build(&mut s)?;
+    let mut ws = Workspace::default();
+    let out = eam.compute(&mut s, &mut nl, &mut ws, true);
+    let pe = eam.per_atom_energy(&s, &nl, &ws);
+    let order = s.id_order();
+    let vol = s.bx.volume();
+    let kt = s.kinetic_tensor();
+    let nktv2p = sinterscale_core::constants::lammps_metal::NKTV2P;
+    let p: [f64; 6] = std::array::from_fn(|a| (kt[a] + out.virial[a]) / vol * nktv2p);
+    Ok(Evaluation {
+        atoms: s.len(),
+        energy: out.energy,
+        ids: order.iter().map(|&i| s.id[i]).collect(),
+        types: order.iter().map(|&i| s.typ[i]).collect(),
+        per_atom_energy: order.iter().map(|&i| pe[i]).collect(),
+        forces: order.iter().map(|&i| s.f[i]).collect(),
+        virial: out.virial,
+        pressure_tensor_bar: p,
+        pressure_bar: (p[0] + p[1] + p[2]) / 3.0,
+        volume: vol,
+    })
+}

@@ -1,0 +1,398 @@
+//! Cell lists and Verlet neighbour lists.
+//!
+//! A half list: every pair (i, j, image) with |r| < cutoff + skin appears once, in the list of
+//! the lower index i (j > i; a self-image pair j = i is kept for one of its two image signs).
+//! The list is flat (CSR: `start`, `j`, `s`); `s` is an image code whose lattice translation is
+//! looked up in a 27-entry (or, for boxes thinner than cutoff + skin, larger) table, so the
+//! separation is d = x_i − x_j − S[s]. Building wraps the atoms into the box and sorts them by
+//! cell (a stable counting sort), so neighbours are near in memory. The list is rebuilt when an
+//! atom has moved more than half the skin since the last build (or the box has changed by as
+//! much). For threaded force evaluation the transposed list (for each j, the pairs (i, k) in
+//! which j is the second atom, in increasing k) is built on demand.
+
+use crate::system::{SimBox, System};
+use crate::MdError;
+use rayon::prelude::*;
+
+const BUILD_CHUNK: usize = 512;
+
+#[derive(Debug, Clone, Default)]
+pub struct NeighborList {
+    pub cutoff: f64,
+    pub skin: f64,
+    /// CSR row starts, length N + 1.
+    pub start: Vec<u32>,
+    pub j: Vec<u32>,
+    pub s: Vec<u8>,
+    /// Image (in box lengths) of each code.
+    pub images: Vec<[i32; 3]>,
+    /// Wrapped positions and box at the last build.
+    pub x_ref: Vec<[f64; 3]>,
+    pub box_ref: Option<SimBox>,
+    /// Transposed list (valid when `transposed` is true).
+    pub in_start: Vec<u32>,
+    /// For each incoming entry: (i, k) with i the first atom of pair k.
+    pub in_ik: Vec<(u32, u32)>,
+    pub transposed: bool,
+    /// Number of builds so far.
+    pub builds: u64,
+    /// Whether the last build sorted the atoms.
+    pub sort: bool,
+    max_image: i32,
+}
+
+impl NeighborList {
+    pub fn new(cutoff: f64, skin: f64) -> Self {
+        NeighborList { cutoff, skin, sort: true, ..Default::default() }
+    }
+
+    pub fn pairs(&self) -> usize {
+        self.j.len()
+    }
+
+    /// Wraps and (if `sort`) spatially sorts the atoms, then builds the list.
+    pub fn build(&mut self, sys: &mut System) -> Result<(), MdError> {
+        sys.wrap_all();
+        if self.sort {
+            let (nc, _) = self.grid(&sys.bx)?;
+            if nc.iter().all(|&n| n >= 3) {
+                let cell = cell_indices(&sys.bx, &sys.x, nc);
+                let order = counting_sort(&cell, nc[0] * nc[1] * nc[2]);
+                sys.permute(&order);
+            }
+        }
+        self.x_ref = sys.x.clone();
+        self.box_ref = Some(sys.bx);
+        self.make_pairs()?;
+        self.builds += 1;
+        Ok(())
+    }
+
+    /// Rebuilds the pairs from the stored reference positions and box (used on restart from a
+    /// checkpoint, so that the list, and hence the summation order, is exactly the original).
+    pub fn restore(&mut self, x_ref: Vec<[f64; 3]>, box_ref: SimBox) -> Result<(), MdError> {
+        self.x_ref = x_ref;
+        self.box_ref = Some(box_ref);
+        self.make_pairs()
+    }
+
+    fn grid(&self, bx: &SimBox) -> Result<([usize; 3], f64), MdError> {
+        let rcs = self.cutoff + self.skin;
+        if rcs.is_nan() || rcs <= 0.0 {
+            return Err(MdError::Invalid(format!("neighbour cutoff {rcs} must be positive")));
+        }
+        let w = bx.widths();
+        let mut nc = [1usize; 3];
+        for d in 0..3 {
+            if w[d].is_nan() || w[d] <= 0.0 {
+                return Err(MdError::Invalid(format!("box length {} along {} must be positive", w[d], "xyz".as_bytes()[d] as char)));
+            }
+            nc[d] = ((w[d] / rcs).floor() as usize).clamp(1, 1 << 10);
+        }
+        Ok((nc, rcs))
+    }
+
+    fn make_pairs(&mut self) -> Result<(), MdError> {
+        let bx = self.box_ref.expect("box set before make_pairs");
+        let (nc, rcs) = self.grid(&bx)?;
+        let rcs2 = rcs * rcs;
+        let x = &self.x_ref;
+        let n = x.len();
+        let cell_mode = nc.iter().all(|&c| c >= 3);
+        // Image table.
+        let nimg: [i32; 3] = if cell_mode { [1; 3] } else { bx.len.map(|l| (rcs / l).ceil() as i32) };
+        let count = nimg.iter().map(|&m| 2 * m as usize + 1).product::<usize>();
+        if count > 255 {
+            return Err(MdError::Invalid(format!(
+                "box {:?} is too small for cutoff + skin = {rcs} Å (needs more than 255 periodic images)",
+                bx.len
+            )));
+        }
+        self.max_image = *nimg.iter().max().unwrap();
+        let mut images = Vec::with_capacity(count);
+        for c in -nimg[2]..=nimg[2] {
+            for b in -nimg[1]..=nimg[1] {
+                for a in -nimg[0]..=nimg[0] {
+                    images.push([a, b, c]);
+                }
+            }
+        }
+        let code_of = |im: [i32; 3]| -> u8 {
+            let w = [2 * nimg[0] + 1, 2 * nimg[1] + 1];
+            ((im[0] + nimg[0]) + w[0] * ((im[1] + nimg[1]) + w[1] * (im[2] + nimg[2]))) as u8
+        };
+        let shifts: Vec<[f64; 3]> = images.iter().map(|&im| bx.shift(im)).collect();
+        let chunks: Vec<(Vec<u32>, Vec<u32>, Vec<u8>)> = if cell_mode {
+            let cell = cell_indices(&bx, x, nc);
+            let ncell = nc[0] * nc[1] * nc[2];
+            let order = counting_sort(&cell, ncell);
+            let mut cstart = vec![0u32; ncell + 1];
+            for &c in &cell {
+                cstart[c as usize + 1] += 1;
+            }
+            for c in 0..ncell {
+                cstart[c + 1] += cstart[c];
+            }
+            let idx = |c: [usize; 3]| c[0] + nc[0] * (c[1] + nc[1] * c[2]);
+            (0..n.div_ceil(BUILD_CHUNK))
+                .into_par_iter()
+                .map(|ch| {
+                    let (lo, hi) = (ch * BUILD_CHUNK, ((ch + 1) * BUILD_CHUNK).min(n));
+                    let mut cnt = Vec::with_capacity(hi - lo);
+                    let mut js = Vec::new();
+                    let mut ss = Vec::new();
+                    for i in lo..hi {
+                        let before = js.len();
+                        let ci = cell[i] as usize;
+                        let c3 = [ci % nc[0], (ci / nc[0]) % nc[1], ci / (nc[0] * nc[1])];
+                        let xi = x[i];
+                        for dz in -1i32..=1 {
+                            for dy in -1i32..=1 {
+                                for dx in -1i32..=1 {
+                                    let off = [dx, dy, dz];
+                                    let mut cc = [0usize; 3];
+                                    let mut im = [0i32; 3];
+                                    for d in 0..3 {
+                                        let v = c3[d] as i32 + off[d];
+                                        if v < 0 {
+                                            cc[d] = (v + nc[d] as i32) as usize;
+                                            im[d] = -1;
+                                        } else if v >= nc[d] as i32 {
+                                            cc[d] = (v - nc[d] as i32) as usize;
+                                            im[d] = 1;
+                                        } else {
+                                            cc[d] = v as usize;
+                                        }
+                                    }
+                                    let code = code_of(im);
+                                    let sh = shifts[code as usize];
+                                    let c = idx(cc);
+                                    for &jj in &order[cstart[c] as usize..cstart[c + 1] as usize] {
+                                        let j = jj;
+                                        if j <= i {
+                                            continue;
+                                        }
+                                        let d0 = xi[0] - x[j][0] - sh[0];
+                                        let d1 = xi[1] - x[j][1] - sh[1];
+                                        let d2 = xi[2] - x[j][2] - sh[2];
+                                        if d0 * d0 + d1 * d1 + d2 * d2 < rcs2 {
+                                            js.push(jj as u32);
+                                            ss.push(code);
+                                        }
+                                    }
+                                }
+                            }
+                        }
+                        // Keep each row in increasing j (cache-friendly, and independent of the
+                        // stencil's visiting order).
+                        let row: &mut [u32] = &mut js[before..];
+                        let srow: &mut [u8] = &mut ss[before..];
+                        let mut perm: Vec<usize> = (0..row.len()).collect();
+                        perm.sort_by_key(|&k| (row[k], srow[k]));
+                        let r2: Vec<u32> = perm.iter().map(|&k| row[k]).collect();
+                        let s2: Vec<u8> = perm.iter().map(|&k| srow[k]).collect();
+                        row.copy_from_slice(&r2);
+                        srow.copy_from_slice(&s2);
+                        cnt.push((js.len() - before) as u32);
+                    }
+                    (cnt, js, ss)
+                })
+                .collect()
+        } else {
+            (0..n.div_ceil(BUILD_CHUNK))
+                .into_par_iter()
+                .map(|ch| {
+                    let (lo, hi) = (ch * BUILD_CHUNK, ((ch + 1) * BUILD_CHUNK).min(n));
+                    let mut cnt = Vec::new();
+                    let mut js = Vec::new();
+                    let mut ss = Vec::new();
+                    for i in lo..hi {
+                        let before = js.len();
+                        for j in i..n {
+                            for (code, im) in images.iter().enumerate() {
+                                if j == i {
+                                    // Self images: keep the lexicographically positive half.
+                                    let key = (im[2], im[1], im[0]);
+                                    if key <= (0, 0, 0) {
+                                        continue;
+                                    }
+                                }
+                                let sh = shifts[code];
+                                let d0 = x[i][0] - x[j][0] - sh[0];
+                                let d1 = x[i][1] - x[j][1] - sh[1];
+                                let d2 = x[i][2] - x[j][2] - sh[2];
+                                if d0 * d0 + d1 * d1 + d2 * d2 < rcs2 {
+                                    js.push(j as u32);
+                                    ss.push(code as u8);
+                                }
+                            }
+                        }
+                        cnt.push((js.len() - before) as u32);
+                    }
+                    (cnt, js, ss)
+                })
+                .collect()
+        };
+        let total: usize = chunks.iter().map(|c| c.1.len()).sum();
+        if total >= u32::MAX as usize {
+            return Err(MdError::Invalid(format!("{total} neighbour pairs: more than the list can index")));
+        }
+        self.start.clear();
+        self.start.reserve(n + 1);
+        self.start.push(0);
+        self.j.clear();
+        self.j.reserve(total);
+        self.s.clear();
+        self.s.reserve(total);
+        let mut acc = 0u32;
+        for (cnt, js, ss) in chunks {
+            for c in cnt {
+                acc += c;
+                self.start.push(acc);
+            }
+            self.j.extend_from_slice(&js);
+            self.s.extend_from_slice(&ss);
+        }
+        self.images = images;
+        self.transposed = false;
+        Ok(())
+    }
+
+    /// Builds the transposed list if it is not current.
+    pub fn ensure_transposed(&mut self) {
+        if self.transposed {
+            return;
+        }
+        let n = self.start.len() - 1;
+        let mut cnt = vec![0u32; n + 1];
+        for &j in &self.j {
+            cnt[j as usize + 1] += 1;
+        }
+        for a in 0..n {
+            cnt[a + 1] += cnt[a];
+        }
+        let mut fill = cnt.clone();
+        let mut ik = vec![(0u32, 0u32); self.j.len()];
+        for i in 0..n {
+            for k in self.start[i]..self.start[i + 1] {
+                let j = self.j[k as usize] as usize;
+                ik[fill[j] as usize] = (i as u32, k);
+                fill[j] += 1;
+            }
+        }
+        self.in_start = cnt;
+        self.in_ik = ik;
+        self.transposed = true;
+    }
+
+    /// Lattice translations of the image codes for the current box.
+    pub fn shift_table(&self, bx: &SimBox) -> Vec<[f64; 3]> {
+        self.images.iter().map(|&im| bx.shift(im)).collect()
+    }
+
+    /// True when an atom has moved more than half the skin since the last build, or the box has
+    /// changed enough to bring an unlisted image within the cutoff.
+    pub fn needs_rebuild(&self, sys: &System) -> bool {
+        let Some(bref) = self.box_ref else { return true };
+        if self.x_ref.len() != sys.len() {
+            return true;
+        }
+        let maxd2 = sys
+            .x
+            .par_iter()
+            .with_min_len(4096)
+            .zip(self.x_ref.par_iter())
+            .map(|(a, b)| {
+                let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+                d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+            })
+            .reduce(|| 0.0, f64::max);
+        let mut dl2 = 0.0;
+        for d in 0..3 {
+            let dl = (sys.bx.len[d] - bref.len[d]) * self.max_image as f64;
+            dl2 += dl * dl;
+        }
+        2.0 * maxd2.sqrt() + dl2.sqrt() > self.skin
+    }
+}
+
+fn cell_indices(bx: &SimBox, x: &[[f64; 3]], nc: [usize; 3]) -> Vec<u32> {
+    x.iter()
+        .map(|p| {
+            let s = bx.to_frac(*p);
+            let mut c = [0usize; 3];
+            for d in 0..3 {
+                let v = (s[d] * nc[d] as f64).floor();
+                c[d] = (v.max(0.0) as usize).min(nc[d] - 1);
+            }
+            (c[0] + nc[0] * (c[1] + nc[1] * c[2])) as u32
+        })
+        .collect()
+}
+
+/// Stable counting sort: the atom indices in order of increasing key.
+fn counting_sort(key: &[u32], nkeys: usize) -> Vec<usize> {
+    let mut start = vec![0usize; nkeys + 1];
+    for &k in key {
+        start[k as usize + 1] += 1;
+    }
+    for c in 0..nkeys {
+        start[c + 1] += start[c];
+    }
+    let mut out = vec![0usize; key.len()];
+    for (i, &k) in key.iter().enumerate() {
+        out[start[k as usize]] = i;
+        start[k as usize] += 1;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lattice::{Lattice, LatticeKind};
+
+    fn brute_count(sys: &System, rc: f64) -> usize {
+        // All pairs (i<j) and self images within rc, over enough images.
+        let n = sys.len();
+        let m = [(rc / sys.bx.len[0]).ceil() as i32, (rc / sys.bx.len[1]).ceil() as i32, (rc / sys.bx.len[2]).ceil() as i32];
+        let mut c = 0;
+        for i in 0..n {
+            for j in i..n {
+                for a in -m[0]..=m[0] {
+                    for b in -m[1]..=m[1] {
+                        for k in -m[2]..=m[2] {
+                            if j == i && (k, b, a) <= (0, 0, 0) {
+                                continue;
+                            }
+                            let s = sys.bx.shift([a, b, k]);
+                            let d = [sys.x[i][0] - sys.x[j][0] - s[0], sys.x[i][1] - sys.x[j][1] - s[1], sys.x[i][2] - sys.x[j][2] - s[2]];
+                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < rc * rc {
+                                c += 1;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        c
+    }
+
+    #[test]
+    fn cell_list_finds_every_pair() {
+        let mut sys = Lattice::new(LatticeKind::B2, 2.87).build([5, 5, 5], &["Ni".into(), "Al".into()], &[58.71, 26.982]);
+        // jitter
+        for (k, x) in sys.x.iter_mut().enumerate() {
+            x[0] += 0.1 * (k as f64).sin();
+            x[1] += 0.1 * (2.0 * k as f64).cos();
+        }
+        let mut nl = NeighborList::new(3.5, 1.0);
+        nl.build(&mut sys).unwrap();
+        assert_eq!(nl.pairs(), brute_count(&sys, 4.5));
+        // small box: brute-force path with several images
+        let mut small = Lattice::new(LatticeKind::Fcc, 3.615).build([1, 1, 2], &["Cu".into()], &[63.55]);
+        let mut nl = NeighborList::new(4.95, 1.0);
+        nl.build(&mut small).unwrap();
+        assert_eq!(nl.pairs(), brute_count(&small, 5.95));
+    }
+}
