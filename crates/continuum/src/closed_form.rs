@@ -69,9 +69,8 @@ impl SkorokhodConst {
         if p_pa == 0.0 {
             return self.film(rho0, t);
         }
-        let id = |r: f64| {
-            (-(1.0 - r).ln() + 0.5 * (p_pa + k * r * r).ln() - (p_pa / k).sqrt() * (r * (k / p_pa).sqrt()).atan()) / (k + p_pa)
-        };
+        let id =
+            |r: f64| (-(1.0 - r).ln() + 0.5 * (p_pa + k * r * r).ln() - (p_pa / k).sqrt() * (r * (k / p_pa).sqrt()).atan()) / (k + p_pa);
         let rate = |r: f64| (1.0 - r) * (p_pa + k * r * r) / r;
         self.invert(rho0, t, id, rate)
     }
@@ -124,7 +123,8 @@ mod tests {
         let c = 3.0 / (4.0 * s.eta0_pa_s);
         let k = s.k_pa;
         let p = 2e7;
-        let cases: Vec<(&str, Box<dyn Fn(f64) -> f64>, Box<dyn Fn(f64) -> f64>)> = vec![
+        type Curve<'a> = Box<dyn Fn(f64) -> f64 + 'a>;
+        let cases: Vec<(&str, Curve, Curve)> = vec![
             ("free", Box::new(|t| s.free(0.6, t)), Box::new(|r: f64| c * k * (1.0 - r))),
             ("film", Box::new(|t| s.film(0.6, t)), Box::new(|r: f64| c * k * r * (1.0 - r))),
             ("hydro", Box::new(|t| s.hydrostatic(0.6, p, t)), Box::new(|r: f64| c * (1.0 - r) * (p + k * r * r) / (r * r))),

@@ -48,7 +48,14 @@ pub fn moduli_from_averages(stress_pa: &[[f64; 3]; 3], viscous_rate_per_s: &[[f6
     let sm = trs / 3.0;
     let eta_s = (de > 1e-10 * fe && de > 0.0).then(|| ds / (2.0 * de));
     let eta_v = (tre != 0.0 && tre.is_finite()).then(|| (sm - sigma_sint_pa) / tre);
-    Eq14 { eta_s_pa_s: eta_s, eta_v_pa_s: eta_v, dev_stress_norm_pa: ds, dev_rate_norm_per_s: de, mean_stress_pa: sm, volumetric_rate_per_s: tre }
+    Eq14 {
+        eta_s_pa_s: eta_s,
+        eta_v_pa_s: eta_v,
+        dev_stress_norm_pa: ds,
+        dev_rate_norm_per_s: de,
+        mean_stress_pa: sm,
+        volumetric_rate_per_s: tre,
+    }
 }
 
 /// Eq. 14 for principal (diagonal) components [z, r, θ].

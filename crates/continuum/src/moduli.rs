@@ -208,7 +208,7 @@ fn least_squares(x: &[Vec<f64>], y: &[f64]) -> Option<(Vec<f64>, f64)> {
             }
         }
         let norm = q[j].iter().map(|v| v * v).sum::<f64>().sqrt();
-        if !(norm > 1e-10 * norm0.max(1e-300)) {
+        if norm.is_nan() || norm <= 1e-10 * norm0.max(1e-300) {
             return None;
         }
         r[j][j] = norm;

@@ -78,10 +78,12 @@ impl Loading {
     }
 
     fn schedules(&self) -> impl Iterator<Item = &Schedule> {
-        self.components.iter().map(|c| match c {
-            Control::Stress(s) | Control::StrainRate(s) => s,
-        })
-        .chain(std::iter::once(&self.temperature_k))
+        self.components
+            .iter()
+            .map(|c| match c {
+                Control::Stress(s) | Control::StrainRate(s) => s,
+            })
+            .chain(std::iter::once(&self.temperature_k))
     }
 }
 
@@ -213,8 +215,9 @@ fn solve_subsystem(m: &[[f64; 3]; 3], r: &[f64; 3], unknown: &[usize]) -> Option
         }
         for rr in c + 1..n {
             let f = a[rr][c] / a[c][c];
-            for k in c..=n {
-                a[rr][k] -= f * a[c][k];
+            let pivot = a[c].clone();
+            for (v, p) in a[rr].iter_mut().zip(&pivot).skip(c) {
+                *v -= f * p;
             }
         }
     }

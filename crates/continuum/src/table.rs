@@ -184,7 +184,9 @@ impl ModuliTable {
             return Err(c.invalid("format", format!("\"{}\" is not a moduli table; expected \"{FORMAT}\"", header.format)));
         }
         if header.format_version != FORMAT_VERSION {
-            return Err(c.invalid("format_version", format!("version {} is not supported; expected {FORMAT_VERSION}", header.format_version)));
+            return Err(
+                c.invalid("format_version", format!("version {} is not supported; expected {FORMAT_VERSION}", header.format_version))
+            );
         }
         c.temperature("reference_temperature_k", header.reference_temperature_k)?;
         if let Some(r) = header.provenance.particle_radius_m {
@@ -202,11 +204,17 @@ impl ModuliTable {
             .map(|r| ModuliSample { relative_density: r[ir], eta_s_pa_s: r[is], eta_v_pa_s: r[iv], sigma_sint_pa: r[ik] })
             .collect();
         // Data line numbers, for messages: the non-comment, non-blank lines after the header row.
-        let data_lines: Vec<usize> =
-            text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#')).map(|(i, _)| i + 1).skip(1).collect();
+        let data_lines: Vec<usize> = text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
+            .map(|(i, _)| i + 1)
+            .skip(1)
+            .collect();
         let fit = match header.fit {
             Some(f) => f,
-            None => fit_moduli(&samples).map_err(|e| c.invalid("fit", format!("no [fit] in the header and the samples cannot be fitted: {e}")))?,
+            None => fit_moduli(&samples)
+                .map_err(|e| c.invalid("fit", format!("no [fit] in the header and the samples cannot be fitted: {e}")))?,
         };
         let t = ModuliTable { reference_temperature_k: header.reference_temperature_k, provenance: header.provenance, samples, fit };
         t.check().map_err(|(row, message)| match row {
@@ -226,7 +234,14 @@ impl ModuliTable {
                 return Err((Some(i), format!("relative_density {} is not in (0, 1)", s.relative_density)));
             }
             if i > 0 && s.relative_density <= self.samples[i - 1].relative_density {
-                return Err((Some(i), format!("relative_density must increase strictly: {} after {}", s.relative_density, self.samples[i - 1].relative_density)));
+                return Err((
+                    Some(i),
+                    format!(
+                        "relative_density must increase strictly: {} after {}",
+                        s.relative_density,
+                        self.samples[i - 1].relative_density
+                    ),
+                ));
             }
             if !(s.eta_s_pa_s > 0.0 && s.eta_v_pa_s > 0.0) {
                 return Err((Some(i), format!("eta_s_pa_s = {} and eta_v_pa_s = {} must be > 0", s.eta_s_pa_s, s.eta_v_pa_s)));
@@ -418,8 +433,8 @@ mod tests {
         assert!(e.to_string().contains("reference_temperature_k") && e.to_string().contains("> 0 K"), "{e}");
         let e = ModuliTable::parse(&text.replace("source = \"closed_form\"", "source = \"guess\""), Path::new("m.csv")).unwrap_err();
         assert_eq!(e.kind(), "invalid", "{e}");
-        let e = ModuliTable::parse(&text.replace("source = \"closed_form\"", "source = \"dem\"\n# sauce = 1"), Path::new("m.csv"))
-            .unwrap_err();
+        let e =
+            ModuliTable::parse(&text.replace("source = \"closed_form\"", "source = \"dem\"\n# sauce = 1"), Path::new("m.csv")).unwrap_err();
         assert_eq!(e.kind(), "unknown_key", "{e}");
         // Swap two data rows: density no longer increasing, error at the second of them.
         let lines: Vec<&str> = text.lines().collect();
