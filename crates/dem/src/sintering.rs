@@ -333,8 +333,7 @@ mod tests {
             partner: Partner::Particle,
         };
         // Heating at 1000 K/s with the centres at rest: the Maxwell branch sees no approach.
-        let mut s = SinterState::default();
-        s.sintering = 1.0;
+        let mut s = SinterState { sintering: 1.0, ..Default::default() };
         let ctx = StepContext { dt: 1e-3, time: 0.0, temperature: 1673.0, dtemperature_dt: 1000.0 };
         let mut ctx2 = ctx;
         for _ in 0..100 {
