@@ -11,10 +11,13 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod bicrystal;
+pub mod checkpoint;
+pub mod dynamics;
 pub mod eam;
 pub mod force;
 pub mod io;
 pub mod lattice;
+pub mod minimize;
 pub mod msd;
 pub mod neighbor;
 pub mod properties;
