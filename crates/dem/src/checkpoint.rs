@@ -1,1 +1,337 @@
-//! (in progress)
+//! Checkpoints: the whole state of a world (particles, walls, punch and its controller, the
+//! pair list with every contact's state and last result, the wall histories and the neighbour
+//! reference positions) in a little-endian binary file, so that a run resumed from it continues
+//! bit for bit. The contact law's parameters are not stored: the caller builds the same law.
+
+use crate::contacts::PairOut;
+use crate::law::{ContactLaw, ContactState};
+use crate::walls::{Die, Punch, PunchControl, Schedule};
+use crate::world::{WallOut, World, WorldParams};
+use glam::DVec3;
+use sinterscale_core::InputError;
+use std::path::Path;
+
+const MAGIC: &[u8; 16] = b"SINTERSCALE-DEM1";
+
+#[derive(Default)]
+struct W(Vec<u8>);
+impl W {
+    fn u8(&mut self, v: u8) {
+        self.0.push(v);
+    }
+    fn u32(&mut self, v: u32) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn u64(&mut self, v: u64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn f64(&mut self, v: f64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn v3(&mut self, v: DVec3) {
+        self.f64(v.x);
+        self.f64(v.y);
+        self.f64(v.z);
+    }
+    fn str(&mut self, s: &str) {
+        self.u64(s.len() as u64);
+        self.0.extend_from_slice(s.as_bytes());
+    }
+    fn vf(&mut self, v: &[f64]) {
+        self.u64(v.len() as u64);
+        v.iter().for_each(|&x| self.f64(x));
+    }
+    fn vv(&mut self, v: &[DVec3]) {
+        self.u64(v.len() as u64);
+        v.iter().for_each(|&x| self.v3(x));
+    }
+    fn vu32(&mut self, v: &[u32]) {
+        self.u64(v.len() as u64);
+        v.iter().for_each(|&x| self.u32(x));
+    }
+    fn schedule(&mut self, s: &Schedule) {
+        self.u64(s.points.len() as u64);
+        for &(t, y) in &s.points {
+            self.f64(t);
+            self.f64(y);
+        }
+    }
+}
+
+struct R<'a>(&'a [u8]);
+impl R<'_> {
+    fn take(&mut self, n: usize) -> Result<&[u8], String> {
+        if self.0.len() < n {
+            return Err("truncated".into());
+        }
+        let (a, b) = self.0.split_at(n);
+        self.0 = b;
+        Ok(a)
+    }
+    fn u8(&mut self) -> Result<u8, String> {
+        Ok(self.take(1)?[0])
+    }
+    fn u32(&mut self) -> Result<u32, String> {
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().unwrap()))
+    }
+    fn u64(&mut self) -> Result<u64, String> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().unwrap()))
+    }
+    fn f64(&mut self) -> Result<f64, String> {
+        Ok(f64::from_le_bytes(self.take(8)?.try_into().unwrap()))
+    }
+    fn v3(&mut self) -> Result<DVec3, String> {
+        Ok(DVec3::new(self.f64()?, self.f64()?, self.f64()?))
+    }
+    fn len(&mut self, per: usize) -> Result<usize, String> {
+        let n = self.u64()? as usize;
+        if n.saturating_mul(per) > self.0.len() {
+            return Err("truncated".into());
+        }
+        Ok(n)
+    }
+    fn str(&mut self) -> Result<String, String> {
+        let n = self.len(1)?;
+        String::from_utf8(self.take(n)?.to_vec()).map_err(|_| "bad string".to_string())
+    }
+    fn vf(&mut self) -> Result<Vec<f64>, String> {
+        let n = self.len(8)?;
+        (0..n).map(|_| self.f64()).collect()
+    }
+    fn vv(&mut self) -> Result<Vec<DVec3>, String> {
+        let n = self.len(24)?;
+        (0..n).map(|_| self.v3()).collect()
+    }
+    fn vu32(&mut self) -> Result<Vec<u32>, String> {
+        let n = self.len(4)?;
+        (0..n).map(|_| self.u32()).collect()
+    }
+    fn schedule(&mut self) -> Result<Schedule, String> {
+        let n = self.len(16)?;
+        let pts = (0..n).map(|_| Ok((self.f64()?, self.f64()?))).collect::<Result<Vec<_>, String>>()?;
+        Schedule::new(pts)
+    }
+}
+
+/// Serialises the world (and `extra`, a caller's own JSON, e.g. the process stage) to bytes.
+pub fn to_bytes<L: ContactLaw>(w: &World<L>, extra: &serde_json::Value) -> Vec<u8> {
+    let mut o = W::default();
+    o.0.extend_from_slice(MAGIC);
+    o.str(w.law.name());
+    o.u32(L::State::WORDS as u32);
+    o.str(&extra.to_string());
+    let p = &w.particles;
+    o.vv(&p.pos);
+    o.vv(&p.vel);
+    o.vv(&p.omega);
+    o.vf(&p.radius);
+    o.vf(&p.mass);
+    o.vf(&p.inv_mass);
+    o.vf(&p.inertia);
+    o.vf(&p.inv_inertia);
+    o.vv(&p.force);
+    o.vv(&p.torque);
+    o.vu32(&p.material.iter().map(|&m| m as u32).collect::<Vec<_>>());
+    o.vu32(&p.id);
+    // die and punch
+    o.f64(w.die.bottom_z);
+    o.f64(w.die.radius);
+    o.u32(w.die.material as u32);
+    match &w.die.punch {
+        None => o.u8(0),
+        Some(pu) => {
+            o.u8(1);
+            o.f64(pu.z);
+            o.f64(pu.v);
+            o.f64(pu.force);
+            match &pu.control {
+                PunchControl::Velocity { v } => {
+                    o.u8(0);
+                    o.f64(*v);
+                }
+                PunchControl::Force { force, mass } => {
+                    o.u8(1);
+                    o.schedule(force);
+                    o.f64(*mass);
+                }
+                PunchControl::Servo { pressure, kp, v_max } => {
+                    o.u8(2);
+                    o.schedule(pressure);
+                    o.f64(*kp);
+                    o.f64(*v_max);
+                }
+            }
+        }
+    }
+    o.f64(w.params.dt);
+    o.v3(w.params.gravity);
+    o.f64(w.params.skin);
+    o.f64(w.params.mass_scale);
+    o.f64(w.time);
+    o.u64(w.step);
+    o.f64(w.temperature);
+    o.f64(w.dtemperature_dt);
+    o.vv(&w.ref_pos);
+    o.u64(w.rebuilds);
+    o.u64(w.lost_states);
+    // contacts
+    let c = &w.contacts;
+    o.vu32(&c.pairs.iter().flat_map(|p| [p[0], p[1]]).collect::<Vec<_>>());
+    let mut words = Vec::with_capacity(c.state.len() * L::State::WORDS);
+    c.state.iter().for_each(|s| s.pack(&mut words));
+    o.vf(&words);
+    o.u64(c.out.len() as u64);
+    for po in &c.out {
+        o.v3(po.f);
+        o.v3(po.c);
+        o.f64(po.h);
+    }
+    o.vu32(&c.first);
+    o.vu32(&c.second_off);
+    o.vu32(&c.second);
+    let mut words = Vec::with_capacity(w.wall_state.len() * L::State::WORDS);
+    w.wall_state.iter().for_each(|s| s.pack(&mut words));
+    o.vf(&words);
+    o.u64(w.wall_out.len() as u64);
+    for wo in &w.wall_out {
+        o.v3(wo.bottom);
+        o.v3(wo.cylinder);
+        o.f64(wo.cylinder_normal);
+        o.v3(wo.punch);
+        o.u8(wo.touching);
+    }
+    let (fv, nr) = w.flags();
+    o.u8(fv as u8);
+    o.u8(nr as u8);
+    o.0
+}
+
+/// Writes a checkpoint atomically.
+pub fn save<L: ContactLaw>(path: &Path, w: &World<L>, extra: &serde_json::Value) -> Result<(), InputError> {
+    sinterscale_core::io::atomic_write(path, &to_bytes(w, extra))
+}
+
+/// Reads a checkpoint into a world with the contact law `law` (which must be the law that wrote
+/// it); returns the world and the caller's `extra` JSON.
+pub fn load<L: ContactLaw>(path: &Path, law: L) -> Result<(World<L>, serde_json::Value), InputError> {
+    let bytes = std::fs::read(path).map_err(|source| InputError::Read { path: path.to_path_buf(), source })?;
+    from_bytes(&bytes, law).map_err(|m| InputError::File { file: path.to_path_buf(), message: format!("not a usable DEM checkpoint: {m}") })
+}
+
+pub fn from_bytes<L: ContactLaw>(bytes: &[u8], law: L) -> Result<(World<L>, serde_json::Value), String> {
+    let mut r = R(bytes);
+    if r.take(16)? != MAGIC {
+        return Err("wrong magic (not written by sinterscale-dem)".into());
+    }
+    let name = r.str()?;
+    if name != law.name() {
+        return Err(format!("written with contact law `{name}`, resumed with `{}`", law.name()));
+    }
+    let words = r.u32()? as usize;
+    if words != L::State::WORDS {
+        return Err(format!("contact state has {words} words, the law expects {}", L::State::WORDS));
+    }
+    let extra: serde_json::Value = serde_json::from_str(&r.str()?).map_err(|e| e.to_string())?;
+    let mut p = crate::particles::Particles::new();
+    p.pos = r.vv()?;
+    p.vel = r.vv()?;
+    p.omega = r.vv()?;
+    p.radius = r.vf()?;
+    p.mass = r.vf()?;
+    p.inv_mass = r.vf()?;
+    p.inertia = r.vf()?;
+    p.inv_inertia = r.vf()?;
+    p.force = r.vv()?;
+    p.torque = r.vv()?;
+    p.material = r.vu32()?.into_iter().map(|m| m as u16).collect();
+    p.id = r.vu32()?;
+    let n = p.pos.len();
+    for (name, len) in [("vel", p.vel.len()), ("radius", p.radius.len()), ("mass", p.mass.len()), ("id", p.id.len())] {
+        if len != n {
+            return Err(format!("particle array {name} has {len} entries, expected {n}"));
+        }
+    }
+    let mut die = Die::new(1.0);
+    die.bottom_z = r.f64()?;
+    die.radius = r.f64()?;
+    die.material = r.u32()? as u16;
+    if r.u8()? == 1 {
+        let (z, v, force) = (r.f64()?, r.f64()?, r.f64()?);
+        let control = match r.u8()? {
+            0 => PunchControl::Velocity { v: r.f64()? },
+            1 => PunchControl::Force { force: r.schedule()?, mass: r.f64()? },
+            2 => PunchControl::Servo { pressure: r.schedule()?, kp: r.f64()?, v_max: r.f64()? },
+            t => return Err(format!("unknown punch control {t}")),
+        };
+        die.punch = Some(Punch { z, v, control, force });
+    }
+    let params = WorldParams { dt: r.f64()?, gravity: r.v3()?, skin: r.f64()?, mass_scale: r.f64()? };
+    if !(params.mass_scale.is_finite() && params.mass_scale > 0.0) {
+        return Err("bad mass scale".into());
+    }
+    // masses are stored scaled: build with factor 1 and restore the factor afterwards
+    let mut w = World::new(p, die, law, WorldParams { mass_scale: 1.0, ..params.clone() });
+    w.params = params;
+    w.time = r.f64()?;
+    w.step = r.u64()?;
+    w.temperature = r.f64()?;
+    w.dtemperature_dt = r.f64()?;
+    w.ref_pos = r.vv()?;
+    w.rebuilds = r.u64()?;
+    w.lost_states = r.u64()?;
+    let flat = r.vu32()?;
+    let pairs: Vec<[u32; 2]> = flat.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+    let sw = r.vf()?;
+    if sw.len() != pairs.len() * words {
+        return Err("contact state size mismatch".into());
+    }
+    let state: Vec<L::State> =
+        if words == 0 { vec![L::State::default(); pairs.len()] } else { sw.chunks_exact(words).map(L::State::unpack).collect() };
+    let no = r.len(56)?;
+    let mut out = Vec::with_capacity(no);
+    for _ in 0..no {
+        out.push(PairOut { f: r.v3()?, c: r.v3()?, h: r.f64()? });
+    }
+    let (first, second_off, second) = (r.vu32()?, r.vu32()?, r.vu32()?);
+    if out.len() != pairs.len() || first.len() != n + 1 || second_off.len() != n + 1 || second.len() != pairs.len() {
+        return Err("contact list size mismatch".into());
+    }
+    if pairs.iter().any(|p| p[0] as usize >= n || p[1] as usize >= n) || second.iter().any(|&k| k as usize >= pairs.len()) {
+        return Err("contact index out of range".into());
+    }
+    if first.iter().chain(&second_off).any(|&k| k as usize > pairs.len())
+        || first.windows(2).any(|w| w[0] > w[1])
+        || second_off.windows(2).any(|w| w[0] > w[1])
+    {
+        return Err("contact offsets out of range".into());
+    }
+    w.contacts.pairs = pairs;
+    w.contacts.state = state;
+    w.contacts.out = out;
+    w.contacts.first = first;
+    w.contacts.second_off = second_off;
+    w.contacts.second = second;
+    let ws = r.vf()?;
+    if ws.len() != n * crate::walls::N_WALLS * words {
+        return Err("wall state size mismatch".into());
+    }
+    if words > 0 {
+        w.wall_state = ws.chunks_exact(words).map(L::State::unpack).collect();
+    }
+    let nw = r.len(73)?;
+    if nw != n {
+        return Err("wall output size mismatch".into());
+    }
+    w.wall_out = (0..nw)
+        .map(|_| Ok(WallOut { bottom: r.v3()?, cylinder: r.v3()?, cylinder_normal: r.f64()?, punch: r.v3()?, touching: r.u8()? }))
+        .collect::<Result<_, String>>()?;
+    if w.ref_pos.len() != n && !w.ref_pos.is_empty() {
+        return Err("reference positions size mismatch".into());
+    }
+    let (fv, nr) = (r.u8()? != 0, r.u8()? != 0);
+    w.set_flags(fv, nr || w.ref_pos.len() != n);
+    if !r.0.is_empty() {
+        return Err("trailing bytes".into());
+    }
+    Ok((w, extra))
+}

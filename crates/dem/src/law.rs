@@ -145,7 +145,7 @@ pub struct HertzPair {
 
 /// Hertz–Mindlin with tangential history: normal F = 4/3 E* sqrt(R*) u^{3/2} + γ_n v_n,
 /// tangential spring k_t = 8 G* sqrt(R* u) on the accumulated tangential displacement
-/// (kept in the current tangent plane, magnitude preserved) plus damping γ_t v_t, capped by
+/// (projected into the current tangent plane each step) plus damping γ_t v_t, capped by
 /// Coulomb μ |F_n| (the spring is then shortened to the sliding limit).
 #[derive(Debug, Clone, PartialEq)]
 pub struct HertzMindlin {
@@ -312,14 +312,10 @@ impl ContactLaw for HertzMindlin {
         if self.limit_force && fnorm < 0.0 {
             fnorm = 0.0;
         }
-        // keep the spring in the current tangent plane, preserving its length
+        // keep the spring in the current tangent plane (projection, as LIGGGHTS and LAMMPS do; the
+        // normal turns by ~1e-6 rad per step, so the length lost, ½ θ² per step, is negligible)
         let mut xi = s.xi;
-        let x2 = xi.length_squared();
-        if x2 > 0.0 {
-            let xp = xi - xi.dot(n) * n;
-            let p2 = xp.length_squared();
-            xi = if p2 > 0.0 { xp * (x2 / p2).sqrt() } else { DVec3::ZERO };
-        }
+        xi -= xi.dot(n) * n;
         xi += vt * ctx.dt;
         let kt = p.g8 * sq;
         let fs = -kt * xi;

@@ -160,6 +160,16 @@ impl<L: ContactLaw> World<L> {
         }
     }
 
+    /// (forces valid, rebuild pending): for checkpoints.
+    pub fn flags(&self) -> (bool, bool) {
+        (self.forces_valid, self.needs_rebuild)
+    }
+
+    pub(crate) fn set_flags(&mut self, forces_valid: bool, needs_rebuild: bool) {
+        self.forces_valid = forces_valid;
+        self.needs_rebuild = needs_rebuild;
+    }
+
     pub fn context(&self) -> StepContext {
         StepContext { dt: self.params.dt, time: self.time, temperature: self.temperature, dtemperature_dt: self.dtemperature_dt }
     }
@@ -305,14 +315,17 @@ impl<L: ContactLaw> World<L> {
                     let h = 0.5 * u;
                     let (ai, aj) = (ri - h, rj - h);
                     let (mi, mj) = (*mass.get_unchecked(i), *mass.get_unchecked(j));
+                    // one division for R* = ri rj/(ri + rj) and m* = mi mj/(mi + mj)
+                    let ms = mi + mj;
+                    let q = 1.0 / (rs * ms);
                     let v_rel =
                         *vel.get_unchecked(i) - *vel.get_unchecked(j) + (ai * *om.get_unchecked(i) + aj * *om.get_unchecked(j)).cross(n);
                     let g = ContactGeometry {
                         overlap: u,
                         normal: n,
                         v_rel,
-                        r_eff: ri * rj / rs,
-                        m_eff: mi * mj / (mi + mj),
+                        r_eff: ri * rj * ms * q,
+                        m_eff: mi * mj * rs * q,
                         r_i: ri,
                         r_j: rj,
                         mat_i: *mat.get_unchecked(i),

@@ -1,0 +1,143 @@
+//! Engine properties: results identical across thread counts, checkpoint/restart bit for bit,
+//! contact history kept across neighbour-list rebuilds, and the static force balance of a
+//! pressed column in the die (punch = bottom + wall friction, Janssen).
+
+use glam::DVec3;
+use sinterscale_dem::distribution::SizeDistribution;
+use sinterscale_dem::law::{DampingModel, ElasticMaterial};
+use sinterscale_dem::{checkpoint, packing, Die, HertzMindlin, Particles, Punch, PunchControl, Schedule, World, WorldParams};
+
+const NIAL: ElasticMaterial = ElasticMaterial { youngs_modulus: 188e9, poisson_ratio: 0.31, density: 5910.0 };
+
+/// A loose packing of `n` spheres (r = 4 µm ± 10 %) in a die of radius `rc`, settled under
+/// strongly amplified gravity (1e7 m/s², so the bed falls and settles in a few thousand steps),
+/// with wall friction `mu_w`.
+fn column(n: usize, rc: f64, mu: f64, mu_w: f64, seed: u64) -> World<HertzMindlin> {
+    let d = SizeDistribution::Uniform { min: 3.6e-6, max: 4.4e-6 };
+    let vol = n as f64 * 4.0 / 3.0 * std::f64::consts::PI * 4e-6f64.powi(3) * 1.03;
+    let h = vol / (0.3 * std::f64::consts::PI * (rc - 4e-6).powi(2));
+    let pk = packing::random_loose(n, &d, rc, h, seed).unwrap();
+    let mut p = Particles::new();
+    for (x, r) in pk.centres.iter().zip(&pk.radii) {
+        p.push(*x, *r, NIAL.density, 0);
+    }
+    let law = HertzMindlin::new(
+        &[NIAL, NIAL],
+        &[vec![mu, mu_w], vec![mu_w, mu_w]],
+        &[vec![0.5, 0.5], vec![0.5, 0.5]],
+        DampingModel::ExactRestitution,
+    );
+    let mut die = Die::new(rc);
+    die.material = 1;
+    World::new(p, die, law, WorldParams { dt: 5e-10, gravity: DVec3::new(0.0, 0.0, -1e7), skin: 1.6e-6, mass_scale: 1.0 })
+}
+
+fn add_servo(w: &mut World<HertzMindlin>, pressure: f64) {
+    let top = (0..w.particles.len()).map(|i| w.particles.pos[i].z + w.particles.radius[i]).fold(0.0, f64::max);
+    w.die.punch = Some(Punch::new(top + 0.2e-6, PunchControl::Servo { pressure: Schedule::constant(pressure), kp: 3.0, v_max: 0.5 }));
+    w.invalidate();
+}
+
+fn run_in_pool(threads: usize, f: impl FnOnce() -> Vec<u8> + Send) -> Vec<u8> {
+    rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(f)
+}
+
+#[test]
+fn identical_results_for_1_and_2_threads() {
+    let go = || {
+        let mut w = column(400, 60e-6, 0.3, 0.3, 11);
+        w.run(6000);
+        add_servo(&mut w, 20e6);
+        w.run(6000);
+        assert!(w.rebuilds > 2, "the test must cross neighbour-list rebuilds");
+        assert!(w.contacts.out.iter().filter(|o| o.h > 0.0).count() > 100);
+        checkpoint::to_bytes(&w, &serde_json::Value::Null)
+    };
+    let a = run_in_pool(1, go);
+    let b = run_in_pool(2, go);
+    assert!(a == b, "1 and 2 threads differ");
+}
+
+#[test]
+fn checkpoint_restart_is_bit_for_bit() {
+    let mut w = column(300, 35e-6, 0.3, 0.3, 12);
+    w.run(4000);
+    add_servo(&mut w, 10e6);
+    w.run(1000);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ck.bin");
+    checkpoint::save(&path, &w, &serde_json::json!({"note": "mid-press"})).unwrap();
+    w.run(3000);
+    let straight = checkpoint::to_bytes(&w, &serde_json::Value::Null);
+    let (mut r, extra) = checkpoint::load(&path, w.law.clone()).unwrap();
+    assert_eq!(extra["note"], "mid-press");
+    r.run(3000);
+    let resumed = checkpoint::to_bytes(&r, &serde_json::Value::Null);
+    assert!(straight == resumed, "resumed run differs");
+    // a damaged file is a clear error, not a panic
+    std::fs::write(&path, b"SINTERSCALE-DEM1garbage").unwrap();
+    let e = checkpoint::load(&path, w.law.clone()).err().unwrap();
+    assert!(e.to_string().contains("checkpoint"), "{e}");
+}
+
+#[test]
+fn history_survives_rebuilds() {
+    // a sphere sliding slowly on the plate in stick: its wall spring must not reset when the
+    // list is rebuilt (spatial sort and renumbering happen at every rebuild)
+    let mut w = column(200, 30e-6, 0.3, 0.3, 13);
+    w.run(8000);
+    let before: Vec<(u32, DVec3)> = (0..w.particles.len()).map(|i| (w.particles.id[i], w.particles.pos[i])).collect();
+    let states_before = w.contacts.state.iter().filter(|s| s.xi != DVec3::ZERO).count();
+    w.rebuild();
+    w.run(1);
+    let states_after = w.contacts.state.iter().filter(|s| s.xi != DVec3::ZERO).count();
+    assert!(states_before > 50);
+    assert_eq!(w.lost_states, 0);
+    // every touching pair kept a spring (new contacts may add a few)
+    assert!(states_after + 2 >= states_before, "{states_before} -> {states_after}");
+    // ids follow the particles
+    for (id, x) in before {
+        let k = w.particles.id.iter().position(|&j| j == id).unwrap();
+        assert!((w.particles.pos[k] - x).length() < 1e-7);
+    }
+}
+
+#[test]
+fn pressed_column_force_balance_janssen() {
+    let mu_w = 0.3;
+    let mut w = column(300, 30e-6, 0.3, mu_w, 14);
+    w.run(15_000);
+    let p_target = 30e6;
+    add_servo(&mut w, p_target);
+    w.run(30_000);
+    let m = w.measure(None);
+    eprintln!(
+        "column: punch {:.6e} N, bottom {:.6e} N, wall friction up {:.6e} N, weight {:.3e} N, wall normal {:.6e} N, h {:.4e} m, K = {:.4}, KE {:.3e} J",
+        m.punch_force_n,
+        m.bottom_force_n,
+        m.wall_friction_up_n,
+        m.weight_n,
+        m.wall_normal_force_n,
+        m.height_m,
+        m.wall_stress_pa / m.axial_stress_pa,
+        m.kinetic_energy_j
+    );
+    // the servo holds the target (within its proportional band)
+    assert!((m.axial_stress_pa / p_target - 1.0).abs() < 0.01, "{}", m.axial_stress_pa);
+    // static equilibrium of the column: punch + weight = bottom + wall friction, to the residual
+    // inertia (the unbalanced force is < 1e-4 of the contact forces at rest)
+    let residual = m.punch_force_n + m.weight_n - m.bottom_force_n - m.wall_friction_up_n;
+    assert!(residual.abs() < 2e-3 * m.punch_force_n, "balance residual {residual:e} N");
+    // the wall carries load upward, never more than Coulomb allows
+    assert!(m.wall_friction_up_n > 0.0);
+    assert!(m.wall_friction_up_n <= mu_w * m.wall_normal_force_n * (1.0 + 1e-9));
+    // Janssen: with the mean wall stress ratio K = σ_r/σ_p over the column height h, Coulomb
+    // bounds the transmitted load, F_b/F_p ≥ 1 − 4 μ_w K h/D (+ W/F_p, the weight); Janssen's
+    // exponential exp(−4 μ_w K h/D) (friction fully mobilised, K uniform) is printed for comparison
+    let k = m.wall_stress_pa / m.axial_stress_pa;
+    let x = 4.0 * mu_w * k * m.height_m / (2.0 * w.die.radius);
+    let ratio = m.bottom_force_n / m.punch_force_n;
+    eprintln!("column: F_b/F_p = {ratio:.4}, Coulomb bound {:.4}, Janssen exp {:.4}", 1.0 - x, (-x).exp());
+    let wr = m.weight_n / m.punch_force_n;
+    assert!(ratio >= 1.0 - x - 1e-3 && ratio < 1.0 + wr, "F_b/F_p = {ratio}, bound {}", 1.0 - x);
+}
