@@ -21,6 +21,7 @@ pub mod minimize;
 pub mod msd;
 pub mod neighbor;
 pub mod properties;
+pub mod run;
 pub mod system;
 
 pub use sinterscale_core::InputError;

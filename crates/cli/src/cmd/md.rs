@@ -1,17 +1,257 @@
-//! `sinter md`: owned by the md crate's work; placeholder until its first command lands.
+//! `sinter md`: the atomistic engine (EAM molecular dynamics in LAMMPS metal units).
 
 use crate::output::Ctx;
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Subcommand;
+use sinterscale_md::dynamics::Md;
+use sinterscale_md::eam::EamTables;
+use sinterscale_md::force::{evaluate, Eam};
+use sinterscale_md::io::read_lammps_data;
+use sinterscale_md::lattice::{make_antisites, make_vacancies, Lattice, LatticeKind};
+use sinterscale_md::minimize::{minimize, BoxRelax, MinSettings};
+use std::path::PathBuf;
+use std::sync::Arc;
 
 #[derive(Subcommand)]
 pub enum Cmd {
-    /// Print what this command group will contain (it is being built).
-    Status,
+    #[command(verbatim_doc_comment)]
+    /// Energy, per-atom energies, forces and the virial pressure tensor of a configuration.
+    ///
+    /// Reads a LAMMPS data file (atom style atomic) and a setfl (.eam.alloy) or funcfl (.eam)
+    /// potential, and prints the results in atom-id order: energies in eV, forces in eV/Å,
+    /// pressures in bar (LAMMPS metal units). Data-file types map to the potential's elements
+    /// in file order unless --elements says otherwise.
+    ///
+    /// Example: sinter md eval --potential ../shared/potentials/Mishin-Ni-Al-2009.eam.alloy --data ../shared/reference/data.fixed_6x6x6 --json
+    Eval {
+        /// Potential file (setfl .eam.alloy or funcfl .eam).
+        #[arg(long)]
+        potential: PathBuf,
+        /// LAMMPS data file.
+        #[arg(long)]
+        data: PathBuf,
+        /// Elements of the data file's types 1, 2, ... (comma-separated).
+        #[arg(long, value_delimiter = ',')]
+        elements: Option<Vec<String>>,
+        /// In text mode, also print every atom's force and energy.
+        #[arg(long)]
+        atoms: bool,
+    },
+    #[command(verbatim_doc_comment)]
+    /// Run a TOML-described MD job: build or read a system, minimise, run MD stages.
+    ///
+    /// Writes OUT/thermo.csv, dumps, OUT/final.data and the checkpoint OUT/md.ckpt; --resume
+    /// continues from a checkpoint bit for bit. The JSON summary has atoms, steps, wall_s,
+    /// atom_steps_per_s and the final thermo values. See docs/md.md for every key.
+    ///
+    /// Example: sinter md run examples/md/bench-nial-16k.toml --json
+    Run {
+        /// The run's TOML file.
+        config: PathBuf,
+        /// Continue from this checkpoint (written by the same config).
+        #[arg(long)]
+        resume: Option<PathBuf>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+    #[command(verbatim_doc_comment)]
+    /// Relax a perfect cubic crystal to zero pressure: lattice constant and cohesive energy;
+    /// with --defects (B2 only), the four raw point-defect energies at that lattice constant.
+    ///
+    /// Defect energies are E(defect) − E(perfect) of a cells³ supercell relaxed at constant
+    /// volume (vacancies V_A, V_B and antisites A_B, B_A of the two sublattices).
+    ///
+    /// Example: sinter md relax --potential ../shared/potentials/Mishin-Ni-Al-2009.eam.alloy --lattice b2 --a 2.87 --defects --cells 10
+    Relax {
+        #[arg(long)]
+        potential: PathBuf,
+        /// b2, fcc, bcc or sc.
+        #[arg(long, default_value = "b2")]
+        lattice: String,
+        /// Starting lattice constant, Å.
+        #[arg(long)]
+        a: f64,
+        /// Cells along each axis for the lattice-constant relaxation and the defects.
+        #[arg(long, default_value_t = 8)]
+        cells: usize,
+        /// Species of the sublattices (default: the potential's elements in order).
+        #[arg(long, value_delimiter = ',')]
+        species: Option<Vec<String>>,
+        /// Also compute the raw point-defect energies (B2).
+        #[arg(long)]
+        defects: bool,
+    },
 }
 
-pub fn run(cmd: Cmd, _ctx: &Ctx) -> Result<()> {
+pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
     match cmd {
-        Cmd::Status => anyhow::bail!("`sinter md` has no commands yet"),
+        Cmd::Eval { potential, data, elements, atoms } => {
+            let tables = EamTables::read(&potential)?;
+            let mut sys = read_lammps_data(&data)?;
+            let names: Vec<String> = match elements {
+                Some(e) => {
+                    anyhow::ensure!(
+                        e.len() == sys.ntypes(),
+                        "--elements lists {} names but {} has {} atom types",
+                        e.len(),
+                        data.display(),
+                        sys.ntypes()
+                    );
+                    e
+                }
+                None => {
+                    anyhow::ensure!(
+                        sys.ntypes() <= tables.elements.len(),
+                        "{} has {} atom types but the potential has only {} elements; give --elements",
+                        data.display(),
+                        sys.ntypes(),
+                        tables.elements.len()
+                    );
+                    tables.elements[..sys.ntypes()].iter().map(|e| e.name.clone()).collect()
+                }
+            };
+            sys.type_names = names.clone();
+            let eam = Eam::for_species(tables, &names)?;
+            let ev = evaluate(&sys, &eam)?;
+            let p = ev.pressure_tensor_bar;
+            let mut text = format!(
+                "{} atoms, {} types ({})\nE = {:.16} eV ({:.12} eV/atom)\nP = {:.10} bar\npxx, pyy, pzz = {:.10}, {:.10}, {:.10} bar\npxy, pxz, pyz = {:.10}, {:.10}, {:.10} bar\n",
+                ev.atoms,
+                names.len(),
+                names.join(", "),
+                ev.energy,
+                ev.energy / ev.atoms as f64,
+                ev.pressure_bar,
+                p[0],
+                p[1],
+                p[2],
+                p[3],
+                p[4],
+                p[5]
+            );
+            if atoms {
+                text.push_str("# id type fx fy fz E_i\n");
+                for k in 0..ev.atoms {
+                    let f = ev.forces[k];
+                    text.push_str(&format!(
+                        "{} {} {:.17e} {:.17e} {:.17e} {:.17e}\n",
+                        ev.ids[k],
+                        ev.types[k] + 1,
+                        f[0],
+                        f[1],
+                        f[2],
+                        ev.per_atom_energy[k]
+                    ));
+                }
+            }
+            let json = serde_json::json!({
+                "atoms": ev.atoms,
+                "elements": names,
+                "energy_ev": ev.energy,
+                "pressure_bar": ev.pressure_bar,
+                "pressure_tensor_bar": {"xx": p[0], "yy": p[1], "zz": p[2], "xy": p[3], "xz": p[4], "yz": p[5]},
+                "virial_ev": ev.virial,
+                "volume_a3": ev.volume,
+                "ids": ev.ids,
+                "types": ev.types.iter().map(|t| t + 1).collect::<Vec<_>>(),
+                "per_atom_energy_ev": ev.per_atom_energy,
+                "forces_ev_a": ev.forces,
+            });
+            ctx.report(&text, &json);
+        }
+        Cmd::Run { config, resume, threads } => {
+            let go = || -> Result<sinterscale_md::run::RunSummary> {
+                let mut progress = |m: &str| ctx.progress(m);
+                Ok(sinterscale_md::run::run_file(&config, resume.as_deref(), &mut progress)?)
+            };
+            let summary = match threads {
+                Some(n) => {
+                    anyhow::ensure!(n >= 1, "--threads {n}: expected at least 1");
+                    rayon::ThreadPoolBuilder::new().num_threads(n).build().context("starting the thread pool")?.install(go)?
+                }
+                None => go()?,
+            };
+            let t = &summary.final_thermo;
+            let text = format!(
+                "{} atoms, {} MD steps in {:.3} s ({:.0} atom-steps/s, {} threads, {} neighbour builds)\nfinal: step {} T = {:.3} K, PE = {:.6} eV, E = {:.6} eV, P = {:.3} bar, box {:.6} x {:.6} x {:.6} Å\noutput: {}\n",
+                summary.atoms,
+                summary.steps,
+                summary.md_wall_s,
+                summary.atom_steps_per_s,
+                summary.threads,
+                summary.neighbor_builds,
+                t.step,
+                t.temp_k,
+                t.pe_ev,
+                t.etotal_ev,
+                t.press_bar,
+                t.lx,
+                t.ly,
+                t.lz,
+                summary.output_dir.display()
+            );
+            ctx.report(&text, &serde_json::to_value(&summary)?);
+        }
+        Cmd::Relax { potential, lattice, a, cells, species, defects } => {
+            let kind = match lattice.to_lowercase().as_str() {
+                "b2" => LatticeKind::B2,
+                "fcc" => LatticeKind::Fcc,
+                "bcc" => LatticeKind::Bcc,
+                "sc" => LatticeKind::Sc,
+                other => anyhow::bail!("--lattice {other}: expected b2, fcc, bcc or sc"),
+            };
+            anyhow::ensure!(a.is_finite() && a > 0.0, "--a {a}: expected a positive lattice constant in Å");
+            anyhow::ensure!(cells >= 1, "--cells must be at least 1");
+            anyhow::ensure!(!defects || kind == LatticeKind::B2, "--defects needs --lattice b2");
+            let tables = EamTables::read(&potential)?;
+            let lat = Lattice::new(kind, a);
+            let species = species.unwrap_or_else(|| tables.elements.iter().take(lat.sublattices()).map(|e| e.name.clone()).collect());
+            anyhow::ensure!(species.len() == lat.sublattices(), "--species: {kind:?} needs {} names", lat.sublattices());
+            let map = tables.map_elements(&species)?;
+            let masses: Vec<f64> = map.iter().map(|&e| tables.elements[e].mass).collect();
+            let eam = Arc::new(Eam::new(tables, map)?);
+            let sys = lat.build([cells; 3], &species, &masses);
+            let mut md = Md::new(sys, eam.clone(), 1.0)?;
+            let r = minimize(&mut md, &MinSettings { box_relax: BoxRelax::Iso, ptol_bar: 1e-3, ..Default::default() })?;
+            anyhow::ensure!(r.converged, "box relaxation did not converge: {}", r.reason);
+            let a0 = md.sys.bx.len[0] / cells as f64;
+            let ecoh = md.potential_energy() / md.sys.len() as f64;
+            let mut text =
+                format!("a0 = {a0:.10} Å, E_coh = {ecoh:.10} eV/atom ({} atoms, P = {:.2e} bar)\n", md.sys.len(), r.pressure_bar[0]);
+            let mut json =
+                serde_json::json!({"lattice": lattice, "species": species, "a0_a": a0, "e_coh_ev_atom": ecoh, "atoms": md.sys.len()});
+            if defects {
+                let perfect = Lattice::new(kind, a0).build([cells; 3], &species, &masses);
+                let e0 = Md::new(perfect.clone(), eam.clone(), 1.0)?.potential_energy();
+                let (sa, sb) = (&species[0], &species[1]);
+                let mut out = serde_json::Map::new();
+                // ids 1 and 2 are the A and B atoms of the first cell.
+                for (name, vac, anti) in [
+                    (format!("V_{sa}"), Some(1u64), None),
+                    (format!("V_{sb}"), Some(2), None),
+                    (format!("{sa}_{sb}"), None, Some((2u64, 0u32))),
+                    (format!("{sb}_{sa}"), None, Some((1, 1))),
+                ] {
+                    let mut s = perfect.clone();
+                    if let Some(id) = vac {
+                        make_vacancies(&mut s, &[id])?;
+                    }
+                    if let Some((id, t)) = anti {
+                        make_antisites(&mut s, &[id], t)?;
+                    }
+                    let mut m = Md::new(s, eam.clone(), 1.0)?;
+                    let r = minimize(&mut m, &MinSettings { ftol: 1e-6, ..Default::default() })?;
+                    anyhow::ensure!(r.converged, "{name}: relaxation did not converge: {}", r.reason);
+                    let e = m.potential_energy() - e0;
+                    text.push_str(&format!("{name:>8}: {e:.6} eV\n"));
+                    out.insert(name, serde_json::json!(e));
+                }
+                json["raw_defect_energies_ev"] = serde_json::Value::Object(out);
+                json["defect_cells"] = serde_json::json!(cells);
+            }
+            ctx.report(&text, &json);
+        }
     }
+    Ok(())
 }
