@@ -2,7 +2,7 @@
 //! LIGGGHTS benchmark) and runs N steps with 1 and with 2 threads, printing particle-steps/s and
 //! whether the two runs agree bit for bit.
 //!
-//!   cargo run --release -p sinterscale-dem --example dense_rate -- CONFIG.toml CHECKPOINT [STEPS]
+//!   cargo run --release -p sinterscale-dem --example dense_rate -- CONFIG.toml CHECKPOINT [STEPS] [THREADS,...]
 
 use sinterscale_dem::{checkpoint, press};
 use std::path::Path;
@@ -16,8 +16,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let setup = press::load(Path::new(&a[1]))?;
     let steps: u64 = a.get(3).map(|s| s.parse()).transpose()?.unwrap_or(10_000);
+    let list: Vec<usize> = match a.get(4) {
+        Some(t) => t.split(',').map(|x| x.parse()).collect::<Result<_, _>>()?,
+        None => vec![1, 2],
+    };
     let mut finals = Vec::new();
-    for threads in [1usize, 2] {
+    for &threads in &list {
         let (mut w, _) = checkpoint::load(Path::new(&a[2]), setup.law.clone())?;
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
         let t0 = Instant::now();
@@ -32,6 +36,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
         finals.push(checkpoint::to_bytes(&w, &serde_json::Value::Null));
     }
-    println!("1 and 2 threads bit-for-bit identical: {}", finals[0] == finals[1]);
+    if finals.len() > 1 {
+        println!("{list:?} threads bit-for-bit identical: {}", finals.windows(2).all(|w| w[0] == w[1]));
+    }
     Ok(())
 }

@@ -289,52 +289,70 @@ impl<L: ContactLaw> World<L> {
         let state = SyncPtr(c.state.as_mut_ptr());
         let out = SyncPtr(c.out.as_mut_ptr());
         par_ranges(pairs.len(), 512, |r| {
-            for k in r {
-                let [i, j] = pairs[k];
-                let (i, j) = (i as usize, j as usize);
-                // SAFETY: indices come from the pair list built for these arrays; k is unique to this range
-                unsafe {
-                    let (xi, xj) = (*pos.get_unchecked(i), *pos.get_unchecked(j));
-                    let (ri, rj) = (*rad.get_unchecked(i), *rad.get_unchecked(j));
-                    let d = xj - xi;
-                    let d2 = d.length_squared();
-                    let rs = ri + rj;
-                    let reach = rs + max_gap;
-                    let st = state.at(k);
-                    let o = out.at(k);
-                    if d2 >= reach * reach {
-                        if !st.is_fresh() {
+            // two passes per block: find the interacting pairs without branching on it (the test
+            // is unpredictable), then evaluate only those
+            const B: usize = 128;
+            let mut touch = [0u32; B];
+            let mut lo = r.start;
+            while lo < r.end {
+                let hi = (lo + B).min(r.end);
+                let mut cnt = 0usize;
+                for k in lo..hi {
+                    // SAFETY: indices come from the pair list built for these arrays; k is unique to this range
+                    unsafe {
+                        let [i, j] = *pairs.get_unchecked(k);
+                        let (i, j) = (i as usize, j as usize);
+                        let d = *pos.get_unchecked(j) - *pos.get_unchecked(i);
+                        let reach = *rad.get_unchecked(i) + *rad.get_unchecked(j) + max_gap;
+                        let t = d.length_squared() < reach * reach;
+                        *touch.get_unchecked_mut(cnt) = k as u32;
+                        cnt += t as usize;
+                        *out.at(k) = PairOut::default();
+                        let st = state.at(k);
+                        if !t & !st.is_fresh() {
                             *st = L::State::default();
                         }
-                        *o = PairOut::default();
-                        continue;
                     }
-                    let dist = d2.sqrt();
-                    let n = d * (1.0 / dist);
-                    let u = rs - dist;
-                    let h = 0.5 * u;
-                    let (ai, aj) = (ri - h, rj - h);
-                    let (mi, mj) = (*mass.get_unchecked(i), *mass.get_unchecked(j));
-                    // one division for R* = ri rj/(ri + rj) and m* = mi mj/(mi + mj)
-                    let ms = mi + mj;
-                    let q = 1.0 / (rs * ms);
-                    let v_rel =
-                        *vel.get_unchecked(i) - *vel.get_unchecked(j) + (ai * *om.get_unchecked(i) + aj * *om.get_unchecked(j)).cross(n);
-                    let g = ContactGeometry {
-                        overlap: u,
-                        normal: n,
-                        v_rel,
-                        r_eff: ri * rj * ms * q,
-                        m_eff: mi * mj * rs * q,
-                        r_i: ri,
-                        r_j: rj,
-                        mat_i: *mat.get_unchecked(i),
-                        mat_j: *mat.get_unchecked(j),
-                        partner: Partner::Particle,
-                    };
-                    let cf: ContactForce = law.force(&g, st, &ctx);
-                    *o = PairOut { f: cf.on_i(n), c: n.cross(cf.tangential), h };
                 }
+                for &k in &touch[..cnt] {
+                    let k = k as usize;
+                    // SAFETY: as above
+                    unsafe {
+                        let [i, j] = *pairs.get_unchecked(k);
+                        let (i, j) = (i as usize, j as usize);
+                        let (xi, xj) = (*pos.get_unchecked(i), *pos.get_unchecked(j));
+                        let (ri, rj) = (*rad.get_unchecked(i), *rad.get_unchecked(j));
+                        let d = xj - xi;
+                        let d2 = d.length_squared();
+                        let rs = ri + rj;
+                        let dist = d2.sqrt();
+                        let n = d * (1.0 / dist);
+                        let u = rs - dist;
+                        let h = 0.5 * u;
+                        let (ai, aj) = (ri - h, rj - h);
+                        let (mi, mj) = (*mass.get_unchecked(i), *mass.get_unchecked(j));
+                        // one division for R* = ri rj/(ri + rj) and m* = mi mj/(mi + mj)
+                        let ms = mi + mj;
+                        let q = 1.0 / (rs * ms);
+                        let v_rel = *vel.get_unchecked(i) - *vel.get_unchecked(j)
+                            + (ai * *om.get_unchecked(i) + aj * *om.get_unchecked(j)).cross(n);
+                        let g = ContactGeometry {
+                            overlap: u,
+                            normal: n,
+                            v_rel,
+                            r_eff: ri * rj * ms * q,
+                            m_eff: mi * mj * rs * q,
+                            r_i: ri,
+                            r_j: rj,
+                            mat_i: *mat.get_unchecked(i),
+                            mat_j: *mat.get_unchecked(j),
+                            partner: Partner::Particle,
+                        };
+                        let cf: ContactForce = law.force(&g, state.at(k), &ctx);
+                        *out.at(k) = PairOut { f: cf.on_i(n), c: n.cross(cf.tangential), h };
+                    }
+                }
+                lo = hi;
             }
         });
     }

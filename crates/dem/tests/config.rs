@@ -1,0 +1,127 @@
+//! Press configs: the shipped examples load; bad input gives an error naming the file, the key
+//! (or line) and what was expected.
+
+use sinterscale_dem::press;
+use std::path::{Path, PathBuf};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn shared() -> Option<PathBuf> {
+    let p = std::env::var_os("SINTERSCALE_SHARED").map(PathBuf::from).unwrap_or_else(|| root().join("../shared"));
+    if p.join("reference/dem-liggghts/particles.txt").exists() {
+        Some(p)
+    } else {
+        eprintln!("SKIPPED: the shared reference directory is missing at {} (set SINTERSCALE_SHARED)", p.display());
+        None
+    }
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+const GOOD: &str = r#"format_version = 1
+[die]
+radius_m = 40e-6
+[particles]
+count = 50
+distribution = { kind = "uniform", min_m = 3.6e-6, max_m = 4.4e-6 }
+[press]
+pressure_pa = 10e6
+steps = 10
+"#;
+
+#[test]
+fn paper_example_loads() {
+    let s = press::load(&root().join("examples/dem/press-paper-30mpa.toml")).unwrap();
+    assert_eq!(s.packing.len(), 1751);
+    let mean = s.packing.radii.iter().sum::<f64>() / 1751.0;
+    // mean of 1751 draws with σ = 0.397 µm: standard error 9.5e-9 m
+    assert!((mean - 3.97e-6).abs() < 4e-8, "{mean}");
+    assert!(s.packing.max_overlap(100e-6) <= 0.0);
+    assert_eq!(s.die_radius, 100e-6);
+}
+
+#[test]
+fn liggghts_example_matches_the_reference_problem() {
+    let Some(sh) = shared() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(root().join("examples/dem/bench-liggghts.toml")).unwrap();
+    let text = text.replace(
+        "file = \"../../../shared/reference/dem-liggghts/particles.txt\"",
+        &format!("file = \"{}\"", sh.join("reference/dem-liggghts/particles.txt").display()),
+    );
+    let s = press::load(&write(dir.path(), "b.toml", &text)).unwrap();
+    // README.md / in.bench: 1900 spheres, dt 5e-10 s, 40k + 60k steps, 30 MPa servo, E, ν, ρ, g, skin
+    assert_eq!(s.packing.len(), 1900);
+    assert_eq!((s.settle_steps, s.press_steps), (40_000, 60_000));
+    assert_eq!(s.params.dt, 5e-10);
+    assert_eq!(s.params.skin, 1.6e-6);
+    assert_eq!(s.params.gravity.z, -1e6);
+    assert_eq!((s.material.youngs_modulus, s.material.poisson_ratio, s.material.density), (1.88e11, 0.31, 5900.0));
+    assert_eq!(s.target_pressure, Some(30e6));
+    assert!((s.params.dt / s.rayleigh_time - 0.143).abs() < 0.002, "README: ~14 % of the Rayleigh time");
+}
+
+#[test]
+fn bad_inputs_name_key_and_expectation() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    assert!(press::load(&write(d, "good.toml", GOOD)).is_ok());
+    let cases: &[(&str, &str, &[&str])] = &[
+        ("unknown.toml", &GOOD.replace("steps = 10", "steps = 10\nstpes = 3"), &["unknown.toml:10", "stpes"]),
+        ("range.toml", &GOOD.replace("radius_m = 40e-6", "radius_m = -1"), &["die.radius_m", "> 0"]),
+        ("kind.toml", &GOOD.replace("\"uniform\"", "\"gaussian\""), &["gaussian"]),
+        ("both.toml", &GOOD.replace("count = 50", "count = 50\nfile = \"x.txt\""), &["particles", "either"]),
+        ("fit.toml", &GOOD.replace("radius_m = 40e-6", "radius_m = 3e-6"), &["particles"]),
+        ("e.toml", &format!("{GOOD}[contact]\nrestitution = 1.5\n"), &["contact.restitution", "<= 1"]),
+        ("sched.toml", &GOOD.replace("pressure_pa = 10e6", "schedule = [[1.0, 0.0], [0.5, 1e6]]"), &["press.schedule", "point 2"]),
+        ("vel.toml", &GOOD.replace("pressure_pa = 10e6", "control = \"velocity\""), &["press.velocity_m_s", "required"]),
+        ("ver.toml", &GOOD.replace("format_version = 1", "format_version = 7"), &["format_version", "expected 1"]),
+        ("missing.toml", &GOOD.replace("[die]\nradius_m = 40e-6\n", ""), &["die"]),
+    ];
+    for (name, text, needles) in cases {
+        let e = press::load(&write(d, name, text)).err().unwrap_or_else(|| panic!("{name} should fail"));
+        let m = e.to_string();
+        for n in *needles {
+            assert!(m.contains(n), "{name}: `{m}` lacks `{n}`");
+        }
+    }
+    // a bad packing file names its line
+    write(d, "p.txt", "1e-6 0 5e-6 4e-6\n2e-6 0 oops 4e-6\n");
+    let e = press::load(&write(
+        d,
+        "pf.toml",
+        &GOOD
+            .replace("count = 50\n", "file = \"p.txt\"\n")
+            .replace("distribution = { kind = \"uniform\", min_m = 3.6e-6, max_m = 4.4e-6 }\n", ""),
+    ))
+    .err()
+    .unwrap();
+    assert!(e.to_string().contains("p.txt:2") && e.to_string().contains("oops"), "{e}");
+}
+
+#[test]
+fn short_press_run_writes_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let text = format!(
+        "{}[settle]\nsteps = 200\n[time]\ngravity_m_s2 = 1e6\n[output]\ndir = \"{}\"\ncsv_every = 50\nvtk_every = 100\n",
+        GOOD,
+        d.join("out").display()
+    );
+    let s = press::load(&write(d, "run.toml", &text)).unwrap();
+    let sum = press::run(&s, &mut |_| {}).unwrap();
+    assert_eq!(sum.steps, 210);
+    for f in ["press.csv", "particles.pvd", "particles_00000.vtp", "checkpoint.bin", "summary.json"] {
+        assert!(d.join("out").join(f).exists(), "{f}");
+    }
+    let csv = std::fs::read_to_string(d.join("out/press.csv")).unwrap();
+    assert!(csv.starts_with("step,phase,time_s,punch_height_m"));
+    let vtp = std::fs::read_to_string(d.join("out/particles_00000.vtp")).unwrap();
+    assert!(vtp.contains("NumberOfPoints=\"50\"") && vtp.contains("Name=\"Points\"") && vtp.contains("Name=\"coordination\""));
+}
