@@ -26,6 +26,20 @@ use rayon::prelude::*;
 /// Atoms per chunk for partial sums (fixed: independent of the thread count).
 pub const CHUNK: usize = 256;
 
+/// Pairs per block of a row's two-sweep evaluation.
+const BLOCK: usize = 64;
+
+#[inline(always)]
+fn prefetch(p: *const i8) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: prefetching is a hint; any address is allowed.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p)
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
+}
+
 #[repr(C, align(64))]
 #[derive(Clone, Copy, Debug, Default)]
 struct Line8([f64; 8]);
@@ -41,6 +55,7 @@ pub struct Eam {
     /// Element index of each simulation type.
     pub type_elem: Vec<usize>,
     nt: usize,
+    ntt: usize,
     nr: usize,
     nrho: usize,
     rdr: f64,
@@ -97,8 +112,9 @@ impl Eam {
                 emb[t * (nrho + 1) + m].0[..7].copy_from_slice(&c);
             }
         }
-        let mut rho_tab = vec![Line8::default(); nt * nt * (nr + 1)];
-        let mut frc_tab = vec![Line16::default(); nt * nt * (nr + 1)];
+        let ntt = nt * nt;
+        let mut rho_tab = vec![Line8::default(); ntt * (nr + 1)];
+        let mut frc_tab = vec![Line16::default(); ntt * (nr + 1)];
         for ti in 0..nt {
             for tj in 0..nt {
                 let (ei, ej) = (type_elem[ti], type_elem[tj]);
@@ -106,10 +122,10 @@ impl Eam {
                 let z = EamTables::z2r_index(ei, ej);
                 for m in 1..=nr {
                     let (ri, rj, zc) = (tables.rhor[ei][m], tables.rhor[ej][m], tables.z2r[z][m]);
-                    let l = &mut rho_tab[tt * (nr + 1) + m].0;
+                    let l = &mut rho_tab[m * ntt + tt].0;
                     l[0..4].copy_from_slice(&rj[3..7]); // ρ_{t_j}: density at i
                     l[4..8].copy_from_slice(&ri[3..7]); // ρ_{t_i}: density at j
-                    let f = &mut frc_tab[tt * (nr + 1) + m].0;
+                    let f = &mut frc_tab[m * ntt + tt].0;
                     f[0..3].copy_from_slice(&ri[0..3]); // rhoip
                     f[3..6].copy_from_slice(&rj[0..3]); // rhojp
                     f[6..9].copy_from_slice(&zc[0..3]); // z2p
@@ -119,6 +135,7 @@ impl Eam {
         }
         Ok(Eam {
             nt,
+            ntt,
             nr,
             nrho,
             rdr: 1.0 / tables.dr,
@@ -329,6 +346,10 @@ impl Eam {
 
     /// Density row of atom i: returns Σ_j ρ_{t_j}(r) over its own pairs (from zero). With
     /// SCATTER, adds ρ_{t_i}(r) into rho[j]; otherwise stores it in pair_b[k].
+    ///
+    /// The row is done in two sweeps over blocks of pairs: distances and table indices first,
+    /// then the table lookups (prefetched a few pairs ahead), so that the cache misses on the
+    /// tables of independent pairs overlap. The summation order is the pair order either way.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn rho_row<const SCATTER: bool>(
@@ -349,33 +370,54 @@ impl Eam {
             let row = *typ.get_unchecked(i) as usize * self.nt;
             let (k0, k1) = (*nl.start.get_unchecked(i) as usize, *nl.start.get_unchecked(i + 1) as usize);
             let mut own = 0.0;
-            for k in k0..k1 {
-                let j = *nl.j.get_unchecked(k) as usize;
-                let sh = shifts.get_unchecked(*nl.s.get_unchecked(k) as usize);
-                let xj = x.get_unchecked(j);
-                let d0 = xi[0] - xj[0] - sh[0];
-                let d1 = xi[1] - xj[1] - sh[1];
-                let d2 = xi[2] - xj[2] - sh[2];
-                let rsq = d0 * d0 + d1 * d1 + d2 * d2;
-                if rsq < self.cutsq {
-                    let (m, p) = self.lookup(rsq.sqrt());
-                    let tt = row + *typ.get_unchecked(j) as usize;
-                    let c = &self.rho_tab.get_unchecked(tt * (self.nr + 1) + m).0;
+            let mut bk = [0u32; BLOCK];
+            let mut bj = [0u32; BLOCK];
+            let mut bt = [0u32; BLOCK];
+            let mut bp = [0.0f64; BLOCK];
+            let mut kb = k0;
+            while kb < k1 {
+                let ke = (kb + BLOCK).min(k1);
+                let mut nb = 0;
+                for k in kb..ke {
+                    let j = *nl.j.get_unchecked(k) as usize;
+                    let sh = shifts.get_unchecked(*nl.s.get_unchecked(k) as usize);
+                    let xj = x.get_unchecked(j);
+                    let d0 = xi[0] - xj[0] - sh[0];
+                    let d1 = xi[1] - xj[1] - sh[1];
+                    let d2 = xi[2] - xj[2] - sh[2];
+                    let rsq = d0 * d0 + d1 * d1 + d2 * d2;
+                    if rsq < self.cutsq {
+                        let (m, p) = self.lookup(rsq.sqrt());
+                        let tt = row + *typ.get_unchecked(j) as usize;
+                        let idx = m * self.ntt + tt;
+                        prefetch(self.rho_tab.as_ptr().add(idx) as *const i8);
+                        *bk.get_unchecked_mut(nb) = k as u32;
+                        *bj.get_unchecked_mut(nb) = j as u32;
+                        *bt.get_unchecked_mut(nb) = idx as u32;
+                        *bp.get_unchecked_mut(nb) = p;
+                        nb += 1;
+                    }
+                }
+                for e in 0..nb {
+                    let p = *bp.get_unchecked(e);
+                    let c = &self.rho_tab.get_unchecked(*bt.get_unchecked(e) as usize).0;
                     own += ((c[0] * p + c[1]) * p + c[2]) * p + c[3];
                     let b = ((c[4] * p + c[5]) * p + c[6]) * p + c[7];
                     if SCATTER {
-                        *rho.add(j) += b;
+                        *rho.add(*bj.get_unchecked(e) as usize) += b;
                     } else {
-                        *pair_b.add(k) = b;
+                        *pair_b.add(*bk.get_unchecked(e) as usize) = b;
                     }
                 }
+                kb = ke;
             }
             own
         }
     }
 
     /// Force row of atom i: returns its own force sum (from zero). With SCATTER, subtracts the
-    /// pair force from f[j]; otherwise stores the scalar in pair_f[k].
+    /// pair force from f[j]; otherwise stores the scalar in pair_f[k]. Two sweeps per block of
+    /// pairs, as in `rho_row`.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn force_row<const SCATTER: bool, const EV: bool>(
@@ -398,19 +440,46 @@ impl Eam {
             let row = *typ.get_unchecked(i) as usize * self.nt;
             let (k0, k1) = (*nl.start.get_unchecked(i) as usize, *nl.start.get_unchecked(i + 1) as usize);
             let mut own = [0.0f64; 3];
-            for k in k0..k1 {
-                let j = *nl.j.get_unchecked(k) as usize;
-                let sh = shifts.get_unchecked(*nl.s.get_unchecked(k) as usize);
-                let xj = x.get_unchecked(j);
-                let d0 = xi[0] - xj[0] - sh[0];
-                let d1 = xi[1] - xj[1] - sh[1];
-                let d2 = xi[2] - xj[2] - sh[2];
-                let rsq = d0 * d0 + d1 * d1 + d2 * d2;
-                if rsq < self.cutsq {
-                    let r = rsq.sqrt();
-                    let (m, p) = self.lookup(r);
-                    let tt = row + *typ.get_unchecked(j) as usize;
-                    let c = &self.frc_tab.get_unchecked(tt * (self.nr + 1) + m).0;
+            let mut bk = [0u32; BLOCK];
+            let mut bj = [0u32; BLOCK];
+            let mut bt = [0u32; BLOCK];
+            let mut bp = [0.0f64; BLOCK];
+            let mut br = [0.0f64; BLOCK];
+            let mut bd = [[0.0f64; 3]; BLOCK];
+            let mut kb = k0;
+            while kb < k1 {
+                let ke = (kb + BLOCK).min(k1);
+                let mut nb = 0;
+                for k in kb..ke {
+                    let j = *nl.j.get_unchecked(k) as usize;
+                    let sh = shifts.get_unchecked(*nl.s.get_unchecked(k) as usize);
+                    let xj = x.get_unchecked(j);
+                    let d0 = xi[0] - xj[0] - sh[0];
+                    let d1 = xi[1] - xj[1] - sh[1];
+                    let d2 = xi[2] - xj[2] - sh[2];
+                    let rsq = d0 * d0 + d1 * d1 + d2 * d2;
+                    if rsq < self.cutsq {
+                        let r = rsq.sqrt();
+                        let (m, p) = self.lookup(r);
+                        let tt = row + *typ.get_unchecked(j) as usize;
+                        let idx = m * self.ntt + tt;
+                        prefetch(self.frc_tab.as_ptr().add(idx) as *const i8);
+                        prefetch((self.frc_tab.as_ptr().add(idx) as *const i8).add(64));
+                        *bk.get_unchecked_mut(nb) = k as u32;
+                        *bj.get_unchecked_mut(nb) = j as u32;
+                        *bt.get_unchecked_mut(nb) = idx as u32;
+                        *bp.get_unchecked_mut(nb) = p;
+                        *br.get_unchecked_mut(nb) = r;
+                        *bd.get_unchecked_mut(nb) = [d0, d1, d2];
+                        nb += 1;
+                    }
+                }
+                for q in 0..nb {
+                    let p = *bp.get_unchecked(q);
+                    let r = *br.get_unchecked(q);
+                    let [d0, d1, d2] = *bd.get_unchecked(q);
+                    let j = *bj.get_unchecked(q) as usize;
+                    let c = &self.frc_tab.get_unchecked(*bt.get_unchecked(q) as usize).0;
                     let rhoip = (c[0] * p + c[1]) * p + c[2];
                     let rhojp = (c[3] * p + c[4]) * p + c[5];
                     let z2p = (c[6] * p + c[7]) * p + c[8];
@@ -429,7 +498,7 @@ impl Eam {
                         fj[1] -= d1 * fpair;
                         fj[2] -= d2 * fpair;
                     } else {
-                        *pair_f.add(k) = fpair;
+                        *pair_f.add(*bk.get_unchecked(q) as usize) = fpair;
                     }
                     if EV {
                         *e += phi;
@@ -441,6 +510,7 @@ impl Eam {
                         w[5] += d1 * d2 * fpair;
                     }
                 }
+                kb = ke;
             }
             own
         }
@@ -462,7 +532,7 @@ impl Eam {
                 if rsq < self.cutsq {
                     let r = rsq.sqrt();
                     let (m, p) = self.lookup(r);
-                    let c = &self.frc_tab[(row + sys.typ[j] as usize) * (self.nr + 1) + m].0;
+                    let c = &self.frc_tab[m * self.ntt + row + sys.typ[j] as usize].0;
                     let phi = (((c[9] * p + c[10]) * p + c[11]) * p + c[12]) / r;
                     e[i] += 0.5 * phi;
                     e[j] += 0.5 * phi;

@@ -183,16 +183,6 @@ impl NeighborList {
                                 }
                             }
                         }
-                        // Keep each row in increasing j (cache-friendly, and independent of the
-                        // stencil's visiting order).
-                        let row: &mut [u32] = &mut js[before..];
-                        let srow: &mut [u8] = &mut ss[before..];
-                        let mut perm: Vec<usize> = (0..row.len()).collect();
-                        perm.sort_by_key(|&k| (row[k], srow[k]));
-                        let r2: Vec<u32> = perm.iter().map(|&k| row[k]).collect();
-                        let s2: Vec<u8> = perm.iter().map(|&k| srow[k]).collect();
-                        row.copy_from_slice(&r2);
-                        srow.copy_from_slice(&s2);
                         cnt.push((js.len() - before) as u32);
                     }
                     (cnt, js, ss)

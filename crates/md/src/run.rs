@@ -72,6 +72,18 @@ pub struct VelocityConfig {
     pub temperature_k: f64,
     #[serde(default = "d_seed")]
     pub seed: u64,
+    /// `gaussian` (Maxwell–Boltzmann, the default) or `uniform` (LAMMPS `velocity create`'s
+    /// default distribution, for like-for-like benchmarks).
+    #[serde(default)]
+    pub distribution: VelocityDistribution,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum VelocityDistribution {
+    #[default]
+    Gaussian,
+    Uniform,
 }
 fn d_seed() -> u64 {
     12345
@@ -338,7 +350,10 @@ pub fn execute(cfg: &RunConfig, file: &Path, resume: Option<&Path>, progress: &m
         None => {
             let mut sys = sys;
             if let Some(v) = &cfg.velocities {
-                sys.maxwell_boltzmann(v.temperature_k, v.seed);
+                match v.distribution {
+                    VelocityDistribution::Gaussian => sys.maxwell_boltzmann(v.temperature_k, v.seed),
+                    VelocityDistribution::Uniform => sys.uniform_velocities(v.temperature_k, v.seed),
+                }
             }
             Md::new(sys, eam.clone(), cfg.neighbor.skin)?
         }

@@ -276,6 +276,30 @@ impl System {
         }
     }
 
+    /// Velocities as LAMMPS's `velocity create` draws them by default (`dist uniform`): each
+    /// component uniform in [−½, ½) scaled by 1/√m, centre-of-mass motion removed, then scaled to
+    /// exactly `t`. (The same physics after a few hundred fs; no Gaussian tail at the start.)
+    pub fn uniform_velocities(&mut self, t: f64, seed: u64) {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
+        for &i in &self.id_order() {
+            let s = 1.0 / self.mass(i).sqrt();
+            for d in 0..3 {
+                self.v[i][d] = (rng.gen::<f64>() - 0.5) * s;
+            }
+        }
+        self.zero_momentum();
+        let t_now = self.temperature();
+        if t_now > 0.0 {
+            let f = (t / t_now).sqrt();
+            for v in self.v.iter_mut() {
+                for c in v.iter_mut() {
+                    *c *= f;
+                }
+            }
+        }
+    }
+
     /// Count of atoms per type.
     pub fn type_counts(&self) -> Vec<usize> {
         let mut c = vec![0; self.ntypes()];
