@@ -94,9 +94,14 @@ pub struct World<L: ContactLaw> {
     /// Carried states that found no pair at a rebuild (a correctness alarm; stays 0).
     pub lost_states: u64,
     pub times: StageTimes,
+    /// Punch force partial sums per block of `PUNCH_BLOCK` particles (z force on the particles).
+    punch_blocks: Vec<f64>,
     forces_valid: bool,
     needs_rebuild: bool,
 }
+
+/// Particles per partial sum of the punch force (fixed, independent of the thread count).
+const PUNCH_BLOCK: usize = 64;
 
 #[derive(Clone, Copy)]
 struct SyncPtr<T>(*mut T);
@@ -113,6 +118,8 @@ impl<T> SyncPtr<T> {
 }
 
 /// Calls `f` on disjoint index ranges covering 0..n, in parallel when the pool has threads.
+/// Range starts are multiples of `PUNCH_BLOCK`, so per-block partial sums do not depend on the
+/// number of threads.
 fn par_ranges(n: usize, min_chunk: usize, f: impl Fn(std::ops::Range<usize>) + Sync) {
     let threads = rayon::current_num_threads();
     if threads <= 1 || n < 2 * min_chunk {
@@ -120,7 +127,8 @@ fn par_ranges(n: usize, min_chunk: usize, f: impl Fn(std::ops::Range<usize>) + S
         return;
     }
     let chunks = (threads * 4).min(n.div_ceil(min_chunk)).max(1);
-    let size = n.div_ceil(chunks);
+    let size = n.div_ceil(chunks).next_multiple_of(PUNCH_BLOCK);
+    let chunks = n.div_ceil(size);
     (0..chunks).into_par_iter().for_each(|c| {
         let lo = c * size;
         let hi = ((c + 1) * size).min(n);
@@ -155,6 +163,7 @@ impl<L: ContactLaw> World<L> {
             rebuilds: 0,
             lost_states: 0,
             times: StageTimes::default(),
+            punch_blocks: Vec::new(),
             forces_valid: false,
             needs_rebuild: true,
         }
@@ -237,8 +246,8 @@ impl<L: ContactLaw> World<L> {
         if let Some(p) = self.die.punch.as_mut() {
             // fixed-order sum of the punch's reactions
             let mut f = 0.0;
-            for w in &self.wall_out {
-                f -= w.punch.z;
+            for b in &self.punch_blocks {
+                f -= b;
             }
             p.force = f;
         }
@@ -380,6 +389,8 @@ impl<L: ContactLaw> World<L> {
         let force = SyncPtr(p.force.as_mut_ptr());
         let torque = SyncPtr(p.torque.as_mut_ptr());
         let (rad, mass, im, ii, mat) = (&p.radius[..], &p.mass[..], &p.inv_mass[..], &p.inv_inertia[..], &p.material[..]);
+        self.punch_blocks.resize(n.div_ceil(PUNCH_BLOCK), 0.0);
+        let pblocks = SyncPtr(self.punch_blocks.as_mut_ptr());
         let wstate = SyncPtr(self.wall_state.as_mut_ptr());
         let wout = SyncPtr(self.wall_out.as_mut_ptr());
         let refp = &self.ref_pos[..];
@@ -389,6 +400,8 @@ impl<L: ContactLaw> World<L> {
         let do_kick = self.forces_valid;
         par_ranges(n, 128, |r| {
             let mut far = false;
+            let end = r.end;
+            let mut psum = 0.0;
             for i in r {
                 // SAFETY: particle i is visited by exactly one range; pair data is read-only here
                 unsafe {
@@ -475,6 +488,11 @@ impl<L: ContactLaw> World<L> {
                             }
                         }
                         None => reset(WallId::Punch),
+                    }
+                    psum += wo.punch.z;
+                    if (i + 1) % PUNCH_BLOCK == 0 || i + 1 == end {
+                        *pblocks.at(i / PUNCH_BLOCK) = psum;
+                        psum = 0.0;
                     }
                     *wout.at(i) = wo;
                     *force.at(i) = f;
