@@ -40,7 +40,7 @@ pub fn vrh_cubic(c11: f64, c12: f64, c44: f64) -> IsotropicModuli {
 /// Dihedral angle Ψ (rad) from Young's relation 2 γ_s cos(Ψ/2) = γ_gb.
 pub fn dihedral_angle(gamma_s: f64, gamma_gb: f64) -> Result<f64, String> {
     let c = gamma_gb / (2.0 * gamma_s);
-    if !(gamma_s > 0.0) || !(0.0..=1.0).contains(&c) {
+    if gamma_s.is_nan() || gamma_s <= 0.0 || !(0.0..=1.0).contains(&c) {
         return Err(format!("no dihedral angle for γ_s = {gamma_s}, γ_gb = {gamma_gb}: Young's relation needs 0 ≤ γ_gb ≤ 2 γ_s"));
     }
     Ok(2.0 * c.acos())
