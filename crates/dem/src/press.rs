@@ -162,10 +162,16 @@ pub enum Damping {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TimeSection {
-    /// Fixed time step; default `rayleigh_fraction` × the Rayleigh time of the smallest sphere.
+    /// Fixed time step; default the smaller of `rayleigh_fraction` × the Rayleigh time of the
+    /// smallest sphere and the Hertz contact time of the two smallest spheres colliding at
+    /// `hertz_velocity_m_s` / `hertz_steps` (both × √mass_scale).
     pub dt_s: Option<f64>,
     #[serde(default = "default_rf")]
     pub rayleigh_fraction: f64,
+    #[serde(default = "one")]
+    pub hertz_velocity_m_s: f64,
+    #[serde(default = "default_hertz_steps")]
+    pub hertz_steps: f64,
     #[serde(default = "one")]
     pub mass_scale: f64,
     #[serde(default = "default_g")]
@@ -178,6 +184,9 @@ pub struct TimeSection {
 fn default_rf() -> f64 {
     0.15
 }
+fn default_hertz_steps() -> f64 {
+    30.0
+}
 fn one() -> f64 {
     1.0
 }
@@ -186,7 +195,16 @@ fn default_g() -> f64 {
 }
 impl Default for TimeSection {
     fn default() -> Self {
-        TimeSection { dt_s: None, rayleigh_fraction: default_rf(), mass_scale: 1.0, gravity_m_s2: default_g(), skin_m: None, threads: None }
+        TimeSection {
+            dt_s: None,
+            rayleigh_fraction: default_rf(),
+            hertz_velocity_m_s: 1.0,
+            hertz_steps: default_hertz_steps(),
+            mass_scale: 1.0,
+            gravity_m_s2: default_g(),
+            skin_m: None,
+            threads: None,
+        }
     }
 }
 
@@ -295,6 +313,8 @@ pub struct PressSetup {
     pub law: HertzMindlin,
     pub params: WorldParams,
     pub rayleigh_time: f64,
+    /// Hertz contact time of the two smallest spheres at `hertz_velocity_m_s` (true masses).
+    pub hertz_time: f64,
     pub settle_steps: u64,
     pub press_steps: u64,
     pub control: PunchControl,
@@ -400,9 +420,14 @@ pub fn setup(cfg: PressConfig, path: &Path) -> Result<PressSetup, InputError> {
     let rt = rayleigh_time(r_min, &material);
     let mass_scale = c.positive("time.mass_scale", t.mass_scale)?;
     let rf = c.range("time.rayleigh_fraction", t.rayleigh_fraction, Some((0.0, false)), Some((1.0, true)))?;
+    let vh = c.positive("time.hertz_velocity_m_s", t.hertz_velocity_m_s)?;
+    let hs = c.range("time.hertz_steps", t.hertz_steps, Some((1.0, true)), None)?;
+    let m_min = material.density * 4.0 / 3.0 * std::f64::consts::PI * r_min.powi(3);
+    let e_star = material.youngs_modulus / (2.0 * (1.0 - material.poisson_ratio.powi(2)));
+    let th = crate::law::hertz_contact_time(0.5 * r_min, 0.5 * m_min, e_star, vh);
     let dt = match t.dt_s {
         Some(dt) => c.positive("time.dt_s", dt)?,
-        None => rf * rt * mass_scale.sqrt(),
+        None => (rf * rt).min(th / hs) * mass_scale.sqrt(),
     };
     let g = c.non_negative("time.gravity_m_s2", t.gravity_m_s2)?;
     let skin = c.positive("time.skin_m", t.skin_m.unwrap_or(0.4 * r_mean))?;
@@ -460,6 +485,7 @@ pub fn setup(cfg: PressConfig, path: &Path) -> Result<PressSetup, InputError> {
         law,
         params: WorldParams { dt, gravity: DVec3::new(0.0, 0.0, -g), skin, mass_scale },
         rayleigh_time: rt,
+        hertz_time: th,
         settle_steps: cfg.settle.steps,
         press_steps: pr.steps,
         control,
@@ -529,6 +555,9 @@ pub struct PressSummary {
     pub dt_s: f64,
     pub rayleigh_time_s: f64,
     pub dt_over_rayleigh: f64,
+    /// Hertz contact time of the two smallest spheres at time.hertz_velocity_m_s.
+    pub hertz_time_s: f64,
+    pub dt_over_hertz: f64,
     pub mass_scale: f64,
     pub settled_top_m: f64,
     pub punch_start_m: f64,
@@ -725,6 +754,8 @@ pub fn run(s: &PressSetup, progress: &mut dyn FnMut(&str)) -> Result<PressSummar
         dt_s: s.params.dt,
         rayleigh_time_s: s.rayleigh_time,
         dt_over_rayleigh: s.params.dt / s.rayleigh_time,
+        hertz_time_s: s.hertz_time,
+        dt_over_hertz: s.params.dt / s.hertz_time,
         mass_scale: s.params.mass_scale,
         settled_top_m: settled_top,
         punch_start_m: punch_start,

@@ -69,7 +69,7 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
             ));
             let s = pool.install(|| press::run(&setup, &mut |m: &str| ctx.progress(m)))?;
             let text = format!(
-                "{}\n  particles {}, steps {} ({} settle + {} press), {} threads\n  wall {:.3} s, {:.4e} particle-steps/s\n  dt {:.3e} s = {:.3} Rayleigh time, mass scale {}\n  settled bed top {:.5e} m, final punch height {:.5e} m\n  axial stress {:.5e} Pa, wall stress {:.5e} Pa (ratio {:.4}), bottom stress {:.5e} Pa\n  relative density {:.4} (inner cylinder {:.4}), coordination {:.3}, contacts {} (+{} with walls)\n  quasi-static: kinetic/elastic energy {:.3e}, unbalanced force ratio {:.3e}\n  outputs: {}\n",
+                "{}\n  particles {}, steps {} ({} settle + {} press), {} threads\n  wall {:.3} s, {:.4e} particle-steps/s\n  dt {:.3e} s = {:.3} Rayleigh time = {:.4} Hertz contact time, mass scale {}\n  settled bed top {:.5e} m, final punch height {:.5e} m\n  axial stress {:.5e} Pa, wall stress {:.5e} Pa (ratio {:.4}), bottom stress {:.5e} Pa\n  relative density {:.4} (inner cylinder {:.4}), coordination {:.3}, contacts {} (+{} with walls)\n  quasi-static: kinetic/elastic energy {:.3e}, unbalanced force ratio {:.3e}\n  outputs: {}\n",
                 if s.title.is_empty() { "dem press" } else { &s.title },
                 s.particles,
                 s.steps,
@@ -80,6 +80,7 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
                 s.particle_steps_per_s,
                 s.dt_s,
                 s.dt_over_rayleigh,
+                s.dt_over_hertz,
                 s.mass_scale,
                 s.settled_top_m,
                 s.final_punch_height_m,
