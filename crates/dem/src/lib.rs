@@ -9,12 +9,15 @@
 //! (CSV, VTK, checkpoints: [`vtk`], [`checkpoint`]) and the press process of
 //! `sinter dem press` ([`press`]) build on these.
 
+pub mod averaging;
+pub mod calibrate;
 pub mod checkpoint;
 pub mod contacts;
 pub mod distribution;
 pub mod law;
 pub mod measure;
 pub mod packing;
+pub mod sintering;
 pub mod particles;
 pub mod press;
 pub mod vtk;
