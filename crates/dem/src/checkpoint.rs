@@ -11,7 +11,7 @@ use glam::DVec3;
 use sinterscale_core::InputError;
 use std::path::Path;
 
-const MAGIC: &[u8; 16] = b"SINTERSCALE-DEM1";
+const MAGIC: &[u8; 16] = b"SINTERSCALE-DEM2";
 
 #[derive(Default)]
 struct W(Vec<u8>);
@@ -186,6 +186,7 @@ pub fn to_bytes<L: ContactLaw>(w: &World<L>, extra: &serde_json::Value) -> Vec<u
         o.v3(po.c);
         o.f64(po.h);
     }
+    o.vu32(&c.live.iter().map(|&l| l as u32).collect::<Vec<_>>());
     o.vu32(&c.first);
     o.vu32(&c.second_off);
     o.vu32(&c.second);
@@ -292,8 +293,14 @@ pub fn from_bytes<L: ContactLaw>(bytes: &[u8], law: L) -> Result<(World<L>, serd
     for _ in 0..no {
         out.push(PairOut { f: r.v3()?, c: r.v3()?, h: r.f64()? });
     }
+    let live: Vec<u8> = r.vu32()?.into_iter().map(|l| (l != 0) as u8).collect();
     let (first, second_off, second) = (r.vu32()?, r.vu32()?, r.vu32()?);
-    if out.len() != pairs.len() || first.len() != n + 1 || second_off.len() != n + 1 || second.len() != pairs.len() {
+    if out.len() != pairs.len()
+        || live.len() != pairs.len()
+        || first.len() != n + 1
+        || second_off.len() != n + 1
+        || second.len() != pairs.len()
+    {
         return Err("contact list size mismatch".into());
     }
     if pairs.iter().any(|p| p[0] as usize >= n || p[1] as usize >= n) || second.iter().any(|&k| k as usize >= pairs.len()) {
@@ -308,9 +315,11 @@ pub fn from_bytes<L: ContactLaw>(bytes: &[u8], law: L) -> Result<(World<L>, serd
     w.contacts.pairs = pairs;
     w.contacts.state = state;
     w.contacts.out = out;
+    w.contacts.live = live;
     w.contacts.first = first;
     w.contacts.second_off = second_off;
     w.contacts.second = second;
+    w.contacts.derive_second_order();
     let ws = r.vf()?;
     if ws.len() != n * crate::walls::N_WALLS * words {
         return Err("wall state size mismatch".into());

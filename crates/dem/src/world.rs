@@ -18,7 +18,7 @@
 //! are bit-for-bit the same for any number of threads.
 
 use crate::contacts::{ContactStore, PairOut};
-use crate::law::{ContactForce, ContactGeometry, ContactLaw, ContactState, Partner, StepContext};
+use crate::law::{ContactGeometry, ContactLaw, ContactState, PairView, Partner, StepContext};
 use crate::particles::Particles;
 use crate::walls::{Die, WallId, N_WALLS};
 use glam::DVec3;
@@ -293,15 +293,22 @@ impl<L: ContactLaw> World<L> {
         let max_gap = law.max_gap();
         let p = &self.particles;
         let (pos, vel, om, rad, mass, mat) = (&p.pos[..], &p.vel[..], &p.omega[..], &p.radius[..], &p.mass[..], &p.material[..]);
+        let view = PairView { pos, vel, omega: om, radius: rad, mass, material: mat };
         let c = &mut self.contacts;
         let pairs = &c.pairs[..];
         let state = SyncPtr(c.state.as_mut_ptr());
         let out = SyncPtr(c.out.as_mut_ptr());
+        let live = SyncPtr(c.live.as_mut_ptr());
+        let out2 = SyncPtr(c.out2.as_mut_ptr());
+        let slot = &c.second_slot[..];
         par_ranges(pairs.len(), 512, |r| {
             // two passes per block: find the interacting pairs without branching on it (the test
             // is unpredictable), then evaluate only those
             const B: usize = 128;
             let mut touch = [0u32; B];
+            let mut ij = [[0u32; 2]; B];
+            let mut st = [L::State::default(); B];
+            let mut po = [PairOut::default(); B];
             let mut lo = r.start;
             while lo < r.end {
                 let hi = (lo + B).min(r.end);
@@ -316,49 +323,36 @@ impl<L: ContactLaw> World<L> {
                         let t = d.length_squared() < reach * reach;
                         *touch.get_unchecked_mut(cnt) = k as u32;
                         cnt += t as usize;
-                        *out.at(k) = PairOut::default();
-                        let st = state.at(k);
-                        if !t & !st.is_fresh() {
-                            *st = L::State::default();
+                        let lv = live.at(k);
+                        if *lv != t as u8 {
+                            // the pair starts or stops interacting (rare): keep `out` zero and the
+                            // state fresh while it does not
+                            *lv = t as u8;
+                            if !t {
+                                *out.at(k) = PairOut::default();
+                                *out2.at(*slot.get_unchecked(k) as usize) = PairOut::default();
+                                *state.at(k) = L::State::default();
+                            }
                         }
                     }
                 }
-                for &k in &touch[..cnt] {
-                    let k = k as usize;
-                    // SAFETY: as above
-                    unsafe {
-                        let [i, j] = *pairs.get_unchecked(k);
-                        let (i, j) = (i as usize, j as usize);
-                        let (xi, xj) = (*pos.get_unchecked(i), *pos.get_unchecked(j));
-                        let (ri, rj) = (*rad.get_unchecked(i), *rad.get_unchecked(j));
-                        let d = xj - xi;
-                        let d2 = d.length_squared();
-                        let rs = ri + rj;
-                        let dist = d2.sqrt();
-                        let n = d * (1.0 / dist);
-                        let u = rs - dist;
-                        let h = 0.5 * u;
-                        let (ai, aj) = (ri - h, rj - h);
-                        let (mi, mj) = (*mass.get_unchecked(i), *mass.get_unchecked(j));
-                        // one division for R* = ri rj/(ri + rj) and m* = mi mj/(mi + mj)
-                        let ms = mi + mj;
-                        let q = 1.0 / (rs * ms);
-                        let v_rel = *vel.get_unchecked(i) - *vel.get_unchecked(j)
-                            + (ai * *om.get_unchecked(i) + aj * *om.get_unchecked(j)).cross(n);
-                        let g = ContactGeometry {
-                            overlap: u,
-                            normal: n,
-                            v_rel,
-                            r_eff: ri * rj * ms * q,
-                            m_eff: mi * mj * rs * q,
-                            r_i: ri,
-                            r_j: rj,
-                            mat_i: *mat.get_unchecked(i),
-                            mat_j: *mat.get_unchecked(j),
-                            partner: Partner::Particle,
-                        };
-                        let cf: ContactForce = law.force(&g, state.at(k), &ctx);
-                        *out.at(k) = PairOut { f: cf.on_i(n), c: n.cross(cf.tangential), h };
+                // the law evaluates the interacting pairs of the block together (batched kernels)
+                // SAFETY: k is unique to this range; the arrays are indexed by the pair list
+                unsafe {
+                    for (m, &k) in touch[..cnt].iter().enumerate() {
+                        let k = k as usize;
+                        *ij.get_unchecked_mut(m) = *pairs.get_unchecked(k);
+                        *st.get_unchecked_mut(m) = *state.at(k);
+                    }
+                }
+                law.eval_pairs(&view, &ij[..cnt], &mut st[..cnt], &mut po[..cnt], &ctx);
+                // SAFETY: as above
+                unsafe {
+                    for (m, &k) in touch[..cnt].iter().enumerate() {
+                        let k = k as usize;
+                        *state.at(k) = *st.get_unchecked(m);
+                        *out.at(k) = *po.get_unchecked(m);
+                        *out2.at(*slot.get_unchecked(k) as usize) = *po.get_unchecked(m);
                     }
                 }
                 lo = hi;
@@ -381,7 +375,7 @@ impl<L: ContactLaw> World<L> {
         let punch = die.punch.as_ref().map(|p| (p.z, p.v));
         let n = self.particles.len();
         let c = &self.contacts;
-        let (first, second_off, second, out) = (&c.first[..], &c.second_off[..], &c.second[..], &c.out[..]);
+        let (first, second_off, out, out2) = (&c.first[..], &c.second_off[..], &c.out[..], &c.out2[..]);
         let p = &mut self.particles;
         let pos = SyncPtr(p.pos.as_mut_ptr());
         let vel = SyncPtr(p.vel.as_mut_ptr());
@@ -415,7 +409,7 @@ impl<L: ContactLaw> World<L> {
                         t += (ri - o.h) * o.c;
                     }
                     for m in *second_off.get_unchecked(i)..*second_off.get_unchecked(i + 1) {
-                        let o = out.get_unchecked(*second.get_unchecked(m as usize) as usize);
+                        let o = out2.get_unchecked(m as usize);
                         f -= o.f;
                         t += (ri - o.h) * o.c;
                     }

@@ -75,7 +75,7 @@ fn checkpoint_restart_is_bit_for_bit() {
     let resumed = checkpoint::to_bytes(&r, &serde_json::Value::Null);
     assert!(straight == resumed, "resumed run differs");
     // a damaged file is a clear error, not a panic
-    std::fs::write(&path, b"SINTERSCALE-DEM1garbage").unwrap();
+    std::fs::write(&path, b"SINTERSCALE-DEM2garbage").unwrap();
     let e = checkpoint::load(&path, w.law.clone()).err().unwrap();
     assert!(e.to_string().contains("checkpoint"), "{e}");
 }
