@@ -145,13 +145,8 @@ impl<L: ContactLaw> World<L> {
             return None;
         }
         let l = vx * xx.inverse();
-        let mut t = [[0.0; 3]; 3];
-        for r in 0..3 {
-            for c in 0..3 {
-                t[r][c] = 0.5 * (l.col(c)[r] + l.col(r)[c]);
-            }
-        }
-        Some(t)
+        let a = l.to_cols_array_2d(); // a[c][r] = L_rc
+        Some(std::array::from_fn(|r| std::array::from_fn(|c| 0.5 * (a[c][r] + a[r][c]))))
     }
 }
 

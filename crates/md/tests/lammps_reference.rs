@@ -32,13 +32,14 @@ fn fixed_6x6x6_matches_lammps() {
     let e_ref = -1937.6304219502106;
     assert!(((ev.energy - e_ref) / e_ref).abs() < 1e-9, "E = {:.16} vs {e_ref}", ev.energy);
     let p_ref = [-50512.78114646, -53976.33771008, -54145.79429568, 771.81727716, 54.62417454, -312.56656823];
-    for a in 0..6 {
-        // 1e-7 relative to the tensor's scale (the off-diagonal terms are 100x smaller than the
+    for (a, (&got, &want)) in ev.pressure_tensor_bar.iter().zip(&p_ref).enumerate() {
+        // 1e-7 relative to each component (the off-diagonal terms are 100x smaller than the
         // diagonal; their reference has 8 decimals, i.e. ~1e-8 bar).
-        let rel = (ev.pressure_tensor_bar[a] - p_ref[a]).abs() / p_ref[a].abs();
-        assert!(rel < 1e-7, "P[{a}] = {} vs {} (rel {rel:e})", ev.pressure_tensor_bar[a], p_ref[a]);
+        let rel = (got - want).abs() / want.abs();
+        assert!(rel < 1e-7, "P[{a}] = {got} vs {want} (rel {rel:e})");
     }
-    assert!(((ev.pressure_bar + 52878.304384075382) / 52878.304384075382).abs() < 1e-7);
+    let p_scalar = -52_878.304_384_075_38;
+    assert!(((ev.pressure_bar - p_scalar) / p_scalar).abs() < 1e-7);
     let text = std::fs::read_to_string(&forces).unwrap();
     let mut n = 0;
     let (mut max_df, mut max_de) = (0.0f64, 0.0f64);
