@@ -401,18 +401,21 @@ impl<L: ContactLaw> World<L> {
                 unsafe {
                     let ri = *rad.get_unchecked(i);
                     let mi = *mass.get_unchecked(i);
-                    let mut f = mi * gscale;
-                    let mut t = DVec3::ZERO;
+                    // two independent chains (pairs as first, pairs as second member), each in
+                    // increasing pair order, then combined: a fixed order for any thread count
+                    let (mut f1, mut t1, mut f2, mut t2) = (DVec3::ZERO, DVec3::ZERO, DVec3::ZERO, DVec3::ZERO);
                     for k in *first.get_unchecked(i)..*first.get_unchecked(i + 1) {
                         let o = out.get_unchecked(k as usize);
-                        f += o.f;
-                        t += (ri - o.h) * o.c;
+                        f1 += o.f;
+                        t1 += (ri - o.h) * o.c;
                     }
                     for m in *second_off.get_unchecked(i)..*second_off.get_unchecked(i + 1) {
                         let o = out2.get_unchecked(m as usize);
-                        f -= o.f;
-                        t += (ri - o.h) * o.c;
+                        f2 -= o.f;
+                        t2 += (ri - o.h) * o.c;
                     }
+                    let mut f = mi * gscale + (f1 + f2);
+                    let mut t = t1 + t2;
                     // walls
                     let x = *pos.at(i);
                     let v = *vel.at(i);
