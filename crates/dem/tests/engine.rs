@@ -141,3 +141,63 @@ fn pressed_column_force_balance_janssen() {
     let wr = m.weight_n / m.punch_force_n;
     assert!(ratio >= 1.0 - x - 1e-3 && ratio < 1.0 + wr, "F_b/F_p = {ratio}, bound {}", 1.0 - x);
 }
+
+#[test]
+fn force_and_velocity_controlled_punch() {
+    // force control: a punch of mass M pushed with F settles where the powder pushes back with F
+    let mut w = column(250, 35e-6, 0.3, 0.3, 15);
+    w.run(12_000);
+    let top = (0..w.particles.len()).map(|i| w.particles.pos[i].z + w.particles.radius[i]).fold(0.0, f64::max);
+    let f_applied = 0.05;
+    let m_punch = 50.0 * w.particles.mass[0];
+    w.die.punch = Some(Punch::new(top + 0.1e-6, PunchControl::Force { force: Schedule::constant(f_applied), mass: m_punch }));
+    w.invalidate();
+    w.run(20_000);
+    let mut mean = 0.0;
+    for _ in 0..100 {
+        w.run(50);
+        mean += w.die.punch.as_ref().unwrap().force / 100.0;
+    }
+    eprintln!("force control: mean punch force {mean:.6e} N for {f_applied} N applied");
+    assert!((mean / f_applied - 1.0).abs() < 0.01, "{mean}");
+    // velocity control: the punch moves exactly v dt per step
+    let z0 = w.die.punch.as_ref().unwrap().z;
+    w.die.punch.as_mut().unwrap().control = PunchControl::Velocity { v: 0.01 };
+    w.run(1000);
+    let dz = w.die.punch.as_ref().unwrap().z - z0;
+    assert!((dz / (0.01 * 1000.0 * 5e-10) - 1.0).abs() < 1e-9, "{dz}");
+}
+
+#[test]
+fn mass_scaling_keeps_a_quasi_static_press_unchanged() {
+    // MODEL.md §2.5: with masses ×4 and the step ×2, the press ends at the same density (within
+    // the 0.5 % criterion; measured 0.37 %) and the reported checks (kinetic/elastic energy,
+    // unbalanced force) stay small. (×16 at the same punch speed moved it by 0.8 %: too much
+    // inertia for that speed, which is what the check is for.)
+    let press = |scale: f64| {
+        let mut w = column(250, 35e-6, 0.3, 0.3, 16);
+        w.run(12_000);
+        let top = (0..w.particles.len()).map(|i| w.particles.pos[i].z + w.particles.radius[i]).fold(0.0, f64::max);
+        w.params.dt = 5e-10 * scale.sqrt();
+        w.particles.scale_mass(scale);
+        w.params.mass_scale = scale;
+        w.die.punch = Some(Punch::new(top + 0.1e-6, PunchControl::Servo { pressure: Schedule::constant(20e6), kp: 3.0, v_max: 0.5 }));
+        w.invalidate();
+        w.run((50_000.0 / scale.sqrt()) as u64);
+        w.measure(None)
+    };
+    let a = press(1.0);
+    let b = press(4.0);
+    assert!((a.axial_stress_pa / 20e6 - 1.0).abs() < 0.01 && (b.axial_stress_pa / 20e6 - 1.0).abs() < 0.01, "target not reached");
+    eprintln!(
+        "mass scaling: density {:.5} vs {:.5}; KE/E_el {:.2e} vs {:.2e}; unbalanced {:.2e} vs {:.2e}",
+        a.relative_density,
+        b.relative_density,
+        a.kinetic_energy_j / a.elastic_energy_j,
+        b.kinetic_energy_j / b.elastic_energy_j,
+        a.unbalanced_force_ratio,
+        b.unbalanced_force_ratio
+    );
+    assert!((b.relative_density / a.relative_density - 1.0).abs() < 5e-3);
+    assert!(b.kinetic_energy_j / b.elastic_energy_j < 1e-2 && b.unbalanced_force_ratio < 1e-2);
+}
