@@ -13,7 +13,9 @@ use glam::DVec3;
 /// What the engine knows about the current step, passed to every contact evaluation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepContext {
-    /// Time step, s.
+    /// Time step, s. It is 0 when the engine only re-evaluates the forces at the current state
+    /// (after a change from outside, e.g. the punch inserted): laws must then leave their
+    /// states as they are.
     pub dt: f64,
     /// Simulated time at the start of the step, s.
     pub time: f64,

@@ -659,47 +659,97 @@ pub fn build_world(s: &PressSetup) -> World<HertzMindlin> {
 /// Runs settling and pressing, writing outputs into `s.out_dir`; `progress` gets a line now and
 /// then. The caller chooses the thread pool (the run is the same for any number of threads).
 pub fn run(s: &PressSetup, progress: &mut dyn FnMut(&str)) -> Result<PressSummary, InputError> {
-    let mut w = build_world(s);
+    run_from(s, None, progress)
+}
+
+/// Where a run stands, stored with each checkpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Progress {
+    /// 0: settling, 1: pressing.
+    pub phase: u8,
+    /// Steps done in that phase.
+    pub done: u64,
+    pub settled_top_m: f64,
+    pub punch_start_m: f64,
+    pub wall_s: f64,
+}
+
+/// Resumes the run of `s` from a checkpoint written by it (`OUT/checkpoint.bin`): the result is
+/// bit for bit the one of the uninterrupted run. The earlier rows of `OUT/press.csv` are kept.
+pub fn resume(s: &PressSetup, checkpoint: &Path, progress: &mut dyn FnMut(&str)) -> Result<PressSummary, InputError> {
+    let (w, extra) = crate::checkpoint::load(checkpoint, s.law.clone())?;
+    let bad = |m: &str| InputError::File { file: checkpoint.to_path_buf(), message: m.to_string() };
+    let pr: Progress = serde_json::from_value(extra).map_err(|_| bad("no run progress stored (not written by `sinter dem press`)"))?;
+    if w.particles.len() != s.packing.len() {
+        return Err(bad(&format!("has {} particles, the config {}", w.particles.len(), s.packing.len())));
+    }
+    run_from(s, Some((w, pr)), progress)
+}
+
+fn run_from(
+    s: &PressSetup,
+    resumed: Option<(World<HertzMindlin>, Progress)>,
+    progress: &mut dyn FnMut(&str),
+) -> Result<PressSummary, InputError> {
     let dir = &s.out_dir;
     std::fs::create_dir_all(dir).map_err(|source| InputError::Write { path: dir.clone(), source })?;
     let mut table = Table::new(COLUMNS);
     let mut series = Series::new(dir, "particles");
     let csv = dir.join("press.csv");
     let ckpt = dir.join("checkpoint.bin");
+    let (mut w, mut pr) = match resumed {
+        Some((w, pr)) => {
+            // keep the rows and frames written before the checkpoint
+            if csv.exists() {
+                // rows on the output grid (and the end of settling), as an uninterrupted run writes
+                let every = s.csv_every.max(1) as f64;
+                for r in read_series(&csv)? {
+                    if r[0] <= w.step as f64 && (r[0] % every == 0.0 || r[0] == s.settle_steps as f64) {
+                        table.push(r);
+                    }
+                }
+            }
+            series.adopt_existing(w.time);
+            (w, pr)
+        }
+        None => {
+            let mut w = build_world(s);
+            w.compute_forces();
+            table.push(row(&w.measure(Some(s.inner)), 0.0));
+            write_frame(&mut series, &w)?;
+            (w, Progress { phase: 0, done: 0, settled_top_m: f64::NAN, punch_start_m: f64::NAN, wall_s: 0.0 })
+        }
+    };
     let n = w.particles.len();
-    let mut wall = 0.0f64;
-    w.compute_forces();
-    table.push(row(&w.measure(Some(s.inner)), 0.0));
-    write_frame(&mut series, &w)?;
     let chunk = |every: u64| if every == 0 { u64::MAX } else { every };
     // stepping in chunks between outputs; the wall clock counts the stepping only
     let phase_run = |w: &mut World<HertzMindlin>,
                      steps: u64,
-                     phase: f64,
+                     pr: &mut Progress,
                      table: &mut Table,
                      series: &mut Series,
-                     wall: &mut f64,
                      progress: &mut dyn FnMut(&str)|
      -> Result<(), InputError> {
-        let mut done = 0u64;
         let mut last_print = Instant::now();
-        while done < steps {
+        let phase = pr.phase as f64;
+        while pr.done < steps {
             let next_csv = chunk(s.csv_every) - (w.step % chunk(s.csv_every));
             let next_vtk = chunk(s.vtk_every) - (w.step % chunk(s.vtk_every));
             let next_ck = chunk(s.checkpoint_every) - (w.step % chunk(s.checkpoint_every));
-            let k = (steps - done).min(next_csv).min(next_vtk).min(next_ck);
+            let k = (steps - pr.done).min(next_csv).min(next_vtk).min(next_ck);
             let t0 = Instant::now();
             w.run(k);
-            *wall += t0.elapsed().as_secs_f64();
-            done += k;
-            if w.step.is_multiple_of(chunk(s.csv_every)) || done == steps {
+            pr.wall_s += t0.elapsed().as_secs_f64();
+            pr.done += k;
+            if w.step.is_multiple_of(chunk(s.csv_every)) || pr.done == steps {
                 table.push(row(&w.measure(Some(s.inner)), phase));
             }
             if s.vtk_every > 0 && w.step.is_multiple_of(s.vtk_every) {
                 write_frame(series, w)?;
             }
             if s.checkpoint_every > 0 && w.step.is_multiple_of(s.checkpoint_every) {
-                crate::checkpoint::save(&ckpt, w, &serde_json::json!({"phase": phase}))?;
+                crate::checkpoint::save(&ckpt, w, &serde_json::to_value(*pr).expect("plain data"))?;
+                table.write_csv(&csv)?;
             }
             if last_print.elapsed().as_secs_f64() > 2.0 {
                 last_print = Instant::now();
@@ -707,39 +757,43 @@ pub fn run(s: &PressSetup, progress: &mut dyn FnMut(&str)) -> Result<PressSummar
                 progress(&format!(
                     "{} step {} / {}: height {:.4e} m, axial stress {:.4e} Pa, ρ_rel {:.4}, {:.2e} particle-steps/s",
                     if phase == 0.0 { "settle" } else { "press" },
-                    done,
+                    pr.done,
                     steps,
                     m.height_m,
                     m.axial_stress_pa,
                     m.relative_density,
-                    (n as f64) * w.step as f64 / *wall
+                    (n as f64) * w.step as f64 / pr.wall_s
                 ));
             }
         }
         Ok(())
     };
-    phase_run(&mut w, s.settle_steps, 0.0, &mut table, &mut series, &mut wall, progress)?;
-    let settled_top = (0..n).map(|i| w.particles.pos[i].z + w.particles.radius[i]).fold(0.0, f64::max);
-    progress(&format!("settled: top of the bed at {settled_top:.5e} m after {} steps", s.settle_steps));
-    if s.vtk_every == 0 {
-        write_frame(&mut series, &w)?;
+    if pr.phase == 0 {
+        phase_run(&mut w, s.settle_steps, &mut pr, &mut table, &mut series, progress)?;
+        let settled_top = (0..n).map(|i| w.particles.pos[i].z + w.particles.radius[i]).fold(0.0, f64::max);
+        progress(&format!("settled: top of the bed at {settled_top:.5e} m after {} steps", s.settle_steps));
+        if s.vtk_every == 0 {
+            write_frame(&mut series, &w)?;
+        }
+        let punch_start = settled_top + s.gap;
+        w.die.punch = Some(Punch::new(punch_start, s.control.clone()));
+        // time of the schedule counts from the start of pressing
+        let t_press = w.time;
+        if let Some(pu) = w.die.punch.as_mut() {
+            shift_schedule(&mut pu.control, t_press);
+        }
+        w.invalidate();
+        w.compute_forces();
+        pr = Progress { phase: 1, done: 0, settled_top_m: settled_top, punch_start_m: punch_start, wall_s: pr.wall_s };
     }
-    let punch_start = settled_top + s.gap;
-    w.die.punch = Some(Punch::new(punch_start, s.control.clone()));
-    // time of the schedule counts from the start of pressing
-    let t_press = w.time;
-    if let Some(pu) = w.die.punch.as_mut() {
-        shift_schedule(&mut pu.control, t_press);
-    }
-    w.invalidate();
-    w.compute_forces();
-    phase_run(&mut w, s.press_steps, 1.0, &mut table, &mut series, &mut wall, progress)?;
+    phase_run(&mut w, s.press_steps, &mut pr, &mut table, &mut series, progress)?;
+    let (settled_top, punch_start, wall) = (pr.settled_top_m, pr.punch_start_m, pr.wall_s);
     let m = w.measure(Some(s.inner));
     if s.vtk_every == 0 || !w.step.is_multiple_of(s.vtk_every) {
         write_frame(&mut series, &w)?;
     }
     table.write_csv(&csv)?;
-    crate::checkpoint::save(&ckpt, &w, &serde_json::json!({"phase": 1.0}))?;
+    crate::checkpoint::save(&ckpt, &w, &serde_json::to_value(pr).expect("plain data"))?;
     let steps = s.settle_steps + s.press_steps;
     let summary = PressSummary {
         title: s.title.clone(),
@@ -783,6 +837,35 @@ pub fn run(s: &PressSetup, progress: &mut dyn FnMut(&str)) -> Result<PressSummar
     };
     write_json(&dir.join("summary.json"), &summary)?;
     Ok(summary)
+}
+
+/// Rows of a `press.csv` written by this module (NaN allowed: no punch while settling).
+fn read_series(path: &Path) -> Result<Vec<Vec<f64>>, InputError> {
+    let text = std::fs::read_to_string(path).map_err(|source| InputError::Read { path: path.to_path_buf(), source })?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
+    if header != COLUMNS {
+        return Err(InputError::Table {
+            file: path.to_path_buf(),
+            line: 1,
+            message: format!("expected the columns {}", COLUMNS.join(",")),
+        });
+    }
+    let mut rows = Vec::new();
+    for (k, l) in lines.enumerate() {
+        let r: Result<Vec<f64>, _> = l.split(',').map(|x| x.trim().parse::<f64>()).collect();
+        match r {
+            Ok(r) if r.len() == COLUMNS.len() => rows.push(r),
+            _ => {
+                return Err(InputError::Table {
+                    file: path.to_path_buf(),
+                    line: k + 2,
+                    message: format!("expected {} numbers", COLUMNS.len()),
+                })
+            }
+        }
+    }
+    Ok(rows)
 }
 
 fn shift_schedule(c: &mut PunchControl, t0: f64) {

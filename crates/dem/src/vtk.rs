@@ -82,6 +82,19 @@ impl Series {
         Series { dir: dir.to_path_buf(), stem: stem.to_string(), frames: Vec::new() }
     }
 
+    /// Continues a series already on disk: keeps the frames of `STEM.pvd` up to `time`.
+    pub fn adopt_existing(&mut self, time: f64) {
+        let Ok(text) = std::fs::read_to_string(self.dir.join(format!("{}.pvd", self.stem))) else { return };
+        for line in text.lines() {
+            let field = |k: &str| line.split(&format!("{k}=\"")).nth(1).and_then(|r| r.split('"').next()).map(str::to_string);
+            if let (Some(t), Some(f)) = (field("timestep").and_then(|t| t.parse::<f64>().ok()), field("file")) {
+                if t <= time {
+                    self.frames.push((t, f));
+                }
+            }
+        }
+    }
+
     /// Writes frame `FRAME` as DIR/STEM_NNNNN.vtp and rewrites DIR/STEM.pvd, both atomically.
     pub fn write(&mut self, time: f64, xyz: &[f64], arrays: &[Array]) -> Result<PathBuf, InputError> {
         let name = format!("{}_{:05}.vtp", self.stem, self.frames.len());

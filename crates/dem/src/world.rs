@@ -94,6 +94,8 @@ pub struct World<L: ContactLaw> {
     /// Carried states that found no pair at a rebuild (a correctness alarm; stays 0).
     pub lost_states: u64,
     pub times: StageTimes,
+    /// Set while `compute_forces` evaluates without advancing contact states.
+    eval_only: bool,
     /// Punch force partial sums per block of `PUNCH_BLOCK` particles (z force on the particles).
     punch_blocks: Vec<f64>,
     forces_valid: bool,
@@ -164,6 +166,7 @@ impl<L: ContactLaw> World<L> {
             lost_states: 0,
             times: StageTimes::default(),
             punch_blocks: Vec::new(),
+            eval_only: false,
             forces_valid: false,
             needs_rebuild: true,
         }
@@ -179,8 +182,15 @@ impl<L: ContactLaw> World<L> {
         self.needs_rebuild = needs_rebuild;
     }
 
+    /// The context of the next force evaluation; dt is 0 while `compute_forces` only re-evaluates
+    /// forces at the current state (laws must then not advance their states).
     pub fn context(&self) -> StepContext {
-        StepContext { dt: self.params.dt, time: self.time, temperature: self.temperature, dtemperature_dt: self.dtemperature_dt }
+        StepContext {
+            dt: if self.eval_only { 0.0 } else { self.params.dt },
+            time: self.time,
+            temperature: self.temperature,
+            dtemperature_dt: self.dtemperature_dt,
+        }
     }
 
     /// Call after changing particles, walls or the punch from outside: forces are recomputed
@@ -195,8 +205,11 @@ impl<L: ContactLaw> World<L> {
         if self.needs_rebuild {
             self.rebuild();
         }
+        // like LIGGGHTS' setup: forces at the current state, contact histories not advanced
+        self.eval_only = true;
         self.pair_stage();
         self.particle_stage(false);
+        self.eval_only = false;
         self.measure_punch();
         self.forces_valid = true;
     }

@@ -125,3 +125,38 @@ fn short_press_run_writes_outputs() {
     let vtp = std::fs::read_to_string(d.join("out/particles_00000.vtp")).unwrap();
     assert!(vtp.contains("NumberOfPoints=\"50\"") && vtp.contains("Name=\"Points\"") && vtp.contains("Name=\"coordination\""));
 }
+
+#[test]
+fn resume_from_checkpoint_is_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let text = |out: &str| {
+        format!("{GOOD}[settle]\nsteps = 300\n[time]\ngravity_m_s2 = 1e7\n[output]\ndir = \"{}\"\ncsv_every = 50\n", d.join(out).display())
+    };
+    let cfg = write(d, "a.toml", &text("a"));
+    // straight: 300 settle + 200 press steps
+    let mut s = press::load(&cfg).unwrap();
+    s.press_steps = 200;
+    let straight = press::run(&s, &mut |_| {}).unwrap();
+    // interrupted after 80 press steps, then resumed from its checkpoint to 200
+    let cfg_b = write(d, "b.toml", &text("b"));
+    let mut s = press::load(&cfg_b).unwrap();
+    s.press_steps = 80;
+    press::run(&s, &mut |_| {}).unwrap();
+    s.press_steps = 200;
+    let resumed = press::resume(&s, &d.join("b/checkpoint.bin"), &mut |_| {}).unwrap();
+    assert_eq!(resumed.steps, straight.steps);
+    let law = s.law.clone();
+    let (wa, _) = sinterscale_dem::checkpoint::load(&d.join("a/checkpoint.bin"), law.clone()).unwrap();
+    let (wb, _) = sinterscale_dem::checkpoint::load(&d.join("b/checkpoint.bin"), law).unwrap();
+    assert!(
+        sinterscale_dem::checkpoint::to_bytes(&wa, &serde_json::Value::Null)
+            == sinterscale_dem::checkpoint::to_bytes(&wb, &serde_json::Value::Null)
+    );
+    assert_eq!(straight.final_punch_height_m.to_bits(), resumed.final_punch_height_m.to_bits());
+    // the time series continues: same rows as the straight run
+    let ca = std::fs::read_to_string(d.join("a/press.csv")).unwrap();
+    let cb = std::fs::read_to_string(d.join("b/press.csv")).unwrap();
+    assert_eq!(ca.lines().count(), cb.lines().count());
+    assert_eq!(ca.lines().last(), cb.lines().last());
+}

@@ -170,34 +170,39 @@ fn force_and_velocity_controlled_punch() {
 
 #[test]
 fn mass_scaling_keeps_a_quasi_static_press_unchanged() {
-    // MODEL.md §2.5: with masses ×4 and the step ×2, the press ends at the same density (within
-    // the 0.5 % criterion; measured 0.37 %) and the reported checks (kinetic/elastic energy,
-    // unbalanced force) stay small. (×16 at the same punch speed moved it by 0.8 %: too much
-    // inertia for that speed, which is what the check is for.)
-    let press = |scale: f64| {
-        let mut w = column(250, 35e-6, 0.3, 0.3, 16);
-        w.run(12_000);
-        let top = (0..w.particles.len()).map(|i| w.particles.pos[i].z + w.particles.radius[i]).fold(0.0, f64::max);
-        w.params.dt = 5e-10 * scale.sqrt();
+    // MODEL.md §2.5: from one pressed state (20 MPa), raise the pressure to 30 MPa with true
+    // masses and with masses ×4 (step ×2): the density increments must agree and the reported
+    // checks (kinetic/elastic energy, unbalanced force) stay small. (Comparing two whole presses
+    // from the loose state instead compares two chaotic realisations: they differed by 0.4-0.6 %.)
+    let mut w = column(250, 35e-6, 0.3, 0.3, 16);
+    w.run(12_000);
+    let top = (0..w.particles.len()).map(|i| w.particles.pos[i].z + w.particles.radius[i]).fold(0.0, f64::max);
+    w.die.punch = Some(Punch::new(top + 0.1e-6, PunchControl::Servo { pressure: Schedule::constant(20e6), kp: 3.0, v_max: 0.5 }));
+    w.invalidate();
+    w.run(40_000);
+    let rho0 = w.relative_density();
+    let bytes = checkpoint::to_bytes(&w, &serde_json::Value::Null);
+    let branch = |scale: f64| {
+        let (mut w, _) = checkpoint::from_bytes(&bytes, w.law.clone()).unwrap();
+        w.params.dt *= scale.sqrt();
         w.particles.scale_mass(scale);
         w.params.mass_scale = scale;
-        w.die.punch = Some(Punch::new(top + 0.1e-6, PunchControl::Servo { pressure: Schedule::constant(20e6), kp: 3.0, v_max: 0.5 }));
-        w.invalidate();
-        w.run((50_000.0 / scale.sqrt()) as u64);
+        w.die.punch.as_mut().unwrap().control = PunchControl::Servo { pressure: Schedule::constant(30e6), kp: 3.0, v_max: 0.1 };
+        w.run((30_000.0 / scale.sqrt()) as u64);
         w.measure(None)
     };
-    let a = press(1.0);
-    let b = press(4.0);
-    assert!((a.axial_stress_pa / 20e6 - 1.0).abs() < 0.01 && (b.axial_stress_pa / 20e6 - 1.0).abs() < 0.01, "target not reached");
+    let a = branch(1.0);
+    let b = branch(4.0);
+    let (da, db) = (a.relative_density - rho0, b.relative_density - rho0);
     eprintln!(
-        "mass scaling: density {:.5} vs {:.5}; KE/E_el {:.2e} vs {:.2e}; unbalanced {:.2e} vs {:.2e}",
-        a.relative_density,
-        b.relative_density,
+        "mass scaling: Δρ {da:.6} vs {db:.6} (from {rho0:.5}); KE/E_el {:.2e} vs {:.2e}; unbalanced {:.2e} vs {:.2e}",
         a.kinetic_energy_j / a.elastic_energy_j,
         b.kinetic_energy_j / b.elastic_energy_j,
         a.unbalanced_force_ratio,
         b.unbalanced_force_ratio
     );
-    assert!((b.relative_density / a.relative_density - 1.0).abs() < 5e-3);
+    assert!((a.axial_stress_pa / 30e6 - 1.0).abs() < 0.01 && (b.axial_stress_pa / 30e6 - 1.0).abs() < 0.01, "target not reached");
+    assert!(da > 0.0 && (db / da - 1.0).abs() < 0.05, "increments {da} vs {db}");
+    assert!((b.relative_density / a.relative_density - 1.0).abs() < 5e-4);
     assert!(b.kinetic_energy_j / b.elastic_energy_j < 1e-2 && b.unbalanced_force_ratio < 1e-2);
 }

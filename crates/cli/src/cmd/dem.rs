@@ -22,6 +22,7 @@ pub enum Cmd {
     ///
     /// Example: sinter dem press examples/dem/press-paper-30mpa.toml --json
     ///          sinter dem press examples/dem/bench-liggghts.toml --threads 1
+    ///          sinter dem press CONFIG.toml --resume dem-press/checkpoint.bin
     Press {
         /// The press config (TOML).
         config: PathBuf,
@@ -37,12 +38,16 @@ pub enum Cmd {
         /// Run only this many pressing steps (overrides press.steps; for quick checks).
         #[arg(long)]
         press_steps: Option<u64>,
+        /// Resume from a checkpoint of this config (e.g. OUT/checkpoint.bin, written at the end and
+        /// every output.checkpoint_every steps); the result is bit for bit the uninterrupted run's.
+        #[arg(long)]
+        resume: Option<PathBuf>,
     },
 }
 
 pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
     match cmd {
-        Cmd::Press { config, out, threads, settle_steps, press_steps } => {
+        Cmd::Press { config, out, threads, settle_steps, press_steps, resume } => {
             let mut setup = press::load(&config)?;
             if let Some(o) = out {
                 setup.out_dir = o;
@@ -67,7 +72,10 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
                 setup.press_steps,
                 pool.current_num_threads()
             ));
-            let s = pool.install(|| press::run(&setup, &mut |m: &str| ctx.progress(m)))?;
+            let s = pool.install(|| match &resume {
+                Some(ck) => press::resume(&setup, ck, &mut |m: &str| ctx.progress(m)),
+                None => press::run(&setup, &mut |m: &str| ctx.progress(m)),
+            })?;
             let text = format!(
                 "{}\n  particles {}, steps {} ({} settle + {} press), {} threads\n  wall {:.3} s, {:.4e} particle-steps/s\n  dt {:.3e} s = {:.3} Rayleigh time = {:.4} Hertz contact time, mass scale {}\n  settled bed top {:.5e} m, final punch height {:.5e} m\n  axial stress {:.5e} Pa, wall stress {:.5e} Pa (ratio {:.4}), bottom stress {:.5e} Pa\n  relative density {:.4} (inner cylinder {:.4}), coordination {:.3}, contacts {} (+{} with walls)\n  quasi-static: kinetic/elastic energy {:.3e}, unbalanced force ratio {:.3e}\n  outputs: {}\n",
                 if s.title.is_empty() { "dem press" } else { &s.title },
