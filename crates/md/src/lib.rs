@@ -15,6 +15,7 @@ pub mod checkpoint;
 pub mod dynamics;
 pub mod eam;
 pub mod force;
+pub mod gb;
 pub mod io;
 pub mod lattice;
 pub mod minimize;
@@ -22,6 +23,7 @@ pub mod msd;
 pub mod neighbor;
 pub mod properties;
 pub mod run;
+pub mod study;
 pub mod system;
 
 pub use sinterscale_core::InputError;

@@ -77,6 +77,8 @@ pub enum BoxRelax {
     None,
     Iso,
     Aniso,
+    /// Only the z length (slabs and bicrystals with the boundary normal to z).
+    Z,
 }
 
 /// What a minimisation did.
@@ -211,6 +213,7 @@ pub fn minimize(md: &mut Md, s: &MinSettings) -> Result<MinResult, MdError> {
         return Ok(r);
     }
     let iso = s.box_relax == BoxRelax::Iso;
+    let z_only = s.box_relax == BoxRelax::Z;
     let coupled = |md: &Md| -> [f64; 3] {
         let p = md.pressure_tensor();
         if iso {
@@ -226,7 +229,7 @@ pub fn minimize(md: &mut Md, s: &MinSettings) -> Result<MinResult, MdError> {
     for it in 0..s.max_box_iter {
         let p = coupled(md);
         let l = md.sys.bx.len;
-        if p.iter().all(|&pa| (pa - s.p_bar).abs() < s.ptol_bar) && r.converged {
+        if p.iter().enumerate().all(|(a, &pa)| (z_only && a != 2) || (pa - s.p_bar).abs() < s.ptol_bar) && r.converged {
             r.box_iterations = it;
             r.reason = format!("max force {:.3e} eV/Å and |P - P_target| < {} bar", r.max_force, s.ptol_bar);
             r.pressure_bar = p;
@@ -254,6 +257,10 @@ pub fn minimize(md: &mut Md, s: &MinSettings) -> Result<MinResult, MdError> {
         }
         if iso {
             f = [f[0]; 3];
+        }
+        if z_only {
+            f[0] = 1.0;
+            f[1] = 1.0;
         }
         scale_box(md, f)?;
         r = fire(md, s)?;

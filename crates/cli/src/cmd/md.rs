@@ -56,6 +56,25 @@ pub enum Cmd {
         threads: Option<usize>,
     },
     #[command(verbatim_doc_comment)]
+    /// Grain-boundary and volume diffusion study: MSD → D per temperature → Arrhenius D0, Q.
+    ///
+    /// For each system (a bicrystal boundary like [100-110], or bulk) and temperature: build,
+    /// translation scan and relaxation (γ_gb), NPT equilibration, NVT production, MSD per species
+    /// and region (boundary slab d = 2 with per-grain drift removal, grain interiors, bulk d = 3),
+    /// D_inst and D_avg with block standard errors. Writes OUT/d_per_t.csv, OUT/msd_*.csv,
+    /// OUT/summary.json, OUT/arrhenius.{png,svg} and an updated material card OUT/NiAl-md.toml.
+    /// Runs are checkpointed: rerunning the same command reuses finished runs and resumes an
+    /// interrupted one. See docs/diffusion.md for every key.
+    ///
+    /// Example: sinter md diffusion examples/md/gb-diffusion-quick.toml --json
+    Diffusion {
+        /// The study's TOML file.
+        config: PathBuf,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+    #[command(verbatim_doc_comment)]
     /// Relax a perfect cubic crystal to zero pressure: lattice constant and cohesive energy;
     /// with --defects (B2 only), the four raw point-defect energies at that lattice constant.
     ///
@@ -192,6 +211,50 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
                 summary.output_dir.display()
             );
             ctx.report(&text, &serde_json::to_value(&summary)?);
+        }
+        Cmd::Diffusion { config, threads } => {
+            let go = || -> Result<sinterscale_md::study::StudySummary> {
+                let mut progress = |m: &str| ctx.progress(m);
+                Ok(sinterscale_md::study::run_file(&config, &mut progress)?)
+            };
+            let s = match threads {
+                Some(n) => {
+                    anyhow::ensure!(n >= 1, "--threads {n}: expected at least 1");
+                    rayon::ThreadPoolBuilder::new().num_threads(n).build().context("starting the thread pool")?.install(go)?
+                }
+                None => go()?,
+            };
+            let mut text = format!("B2 reference: a0 = {:.6} Å, E_coh = {:.6} eV/atom\n", s.a0_a, s.e_coh_ev);
+            for g in &s.structures {
+                text.push_str(&format!(
+                    "{}: γ_gb = {:.4} J/m² at shift ({:.3}, {:.3}) Å, {} atoms, strain {:.2} %\n",
+                    g.boundary,
+                    g.gamma_gb_j_m2,
+                    g.shift_a[0],
+                    g.shift_a[1],
+                    g.atoms,
+                    100.0 * g.max_strain
+                ));
+            }
+            for r in &s.runs {
+                for x in r.series.iter().filter(|x| x.species == "all") {
+                    text.push_str(&format!(
+                        "{} {} K {}: D_inst = {:.3e} ± {:.1e} m²/s, D_avg = {:.3e} m²/s\n",
+                        r.system, r.t_k, x.region, x.d_inst_m2_s.value, x.d_inst_m2_s.std_error, x.d_avg_m2_s.value
+                    ));
+                }
+            }
+            for f in s.fits.iter().filter(|f| f.species == "all") {
+                text.push_str(&format!(
+                    "{} {}: D0 = {:.3e} m²/s, Q = {:.1} ± {:.1} kJ/mol\n",
+                    f.system, f.region, f.d0_m2_s, f.q_kj_mol, f.q_se_kj_mol
+                ));
+            }
+            for n in &s.fit_notes {
+                text.push_str(&format!("note: {n}\n"));
+            }
+            text.push_str(&format!("card: {}\noutput: {}\n", s.card.display(), s.output.display()));
+            ctx.report(&text, &serde_json::to_value(&s)?);
         }
         Cmd::Relax { potential, lattice, a, cells, species, defects } => {
             let kind = match lattice.to_lowercase().as_str() {

@@ -1,0 +1,299 @@
+//! Grain boundaries from the [`crate::bicrystal`] builder: conversion to an MD [`System`], the B2
+//! reference energy, the rigid-translation scan of grain B and the boundary energy γ_gb.
+//!
+//! γ_gb = (E − N·E_coh)/(2A) for the periodic bicrystal with two boundaries of area A each, with
+//! E_coh the relaxed per-atom energy of perfect B2 at the same lattice constant. Removing atoms
+//! across the plane can break the stoichiometry (more Ni than Al or the reverse); the reference is
+//! then still N·E_coh, i.e. the missing atoms are counted at the B2 per-atom energy, not at their
+//! elemental chemical potentials (the difference is an energy of order of the antisite/vacancy
+//! formation energies per removed atom, spread over 2A). The residual in-plane strain of the common
+//! cell (≤ the builder's tolerance) stays in E, so γ_gb includes its elastic energy.
+
+use crate::bicrystal::{build, Bicrystal, BicrystalSpec, CellChoice};
+use crate::dynamics::Md;
+use crate::force::Eam;
+use crate::lattice::{Lattice, LatticeKind};
+use crate::minimize::{fire, minimize, BoxRelax, MinSettings};
+use crate::system::{SimBox, System};
+use crate::MdError;
+use serde::Serialize;
+use sinterscale_core::units::ev_a2_to_j_m2;
+use std::sync::Arc;
+
+/// Atom type names of the two B2 sublattices: species 0 (cube corner) and 1 (cube centre).
+pub const B2_SPECIES: [&str; 2] = ["Ni", "Al"];
+
+/// Converts a bicrystal into a [`System`] with types Ni (0) and Al (1), masses from the
+/// potential, ids 1..N in the builder's atom order (so `grain[id − 1]` is the grain of atom `id`).
+pub fn to_system(b: &Bicrystal, eam: &Eam) -> System {
+    let names: Vec<String> = B2_SPECIES.iter().map(|s| s.to_string()).collect();
+    let masses: Vec<f64> = eam.type_elem.iter().map(|&e| eam.tables.elements[e].mass).collect();
+    let mut sys = System::new(SimBox::orthogonal([0.0; 3], b.box_lengths), names, masses);
+    for (k, (p, s)) in b.positions.iter().zip(&b.species).enumerate() {
+        sys.push_with_id(k as u64 + 1, *s as u32, *p);
+    }
+    sys.wrap_all();
+    sys
+}
+
+/// Binds the potential to the B2 species (Ni, Al).
+pub fn b2_potential(tables: crate::eam::EamTables) -> Result<Arc<Eam>, MdError> {
+    let names: Vec<String> = B2_SPECIES.iter().map(|s| s.to_string()).collect();
+    Ok(Arc::new(Eam::for_species(tables, &names)?))
+}
+
+/// Perfect B2 relaxed to zero pressure: (lattice constant Å, per-atom energy eV).
+pub fn b2_reference(eam: &Arc<Eam>, a_guess: f64) -> Result<(f64, f64), MdError> {
+    let names: Vec<String> = B2_SPECIES.iter().map(|s| s.to_string()).collect();
+    let masses: Vec<f64> = eam.type_elem.iter().map(|&e| eam.tables.elements[e].mass).collect();
+    let cells = 5;
+    let sys = Lattice::new(LatticeKind::B2, a_guess).build([cells; 3], &names, &masses);
+    let mut md = Md::new(sys, eam.clone(), 1.0)?;
+    let r = minimize(&mut md, &MinSettings { box_relax: BoxRelax::Iso, ptol_bar: 1e-2, ..Default::default() })?;
+    if !r.converged {
+        return Err(MdError::Invalid(format!("B2 reference relaxation did not converge: {}", r.reason)));
+    }
+    Ok((md.sys.bx.len[0] / cells as f64, md.potential_energy() / md.sys.len() as f64))
+}
+
+/// Settings of the translation scan and the final relaxation.
+#[derive(Debug, Clone, Serialize)]
+pub struct ScanSettings {
+    /// Grid of rigid shifts of grain B over one in-plane lattice period of grain B: nx × ny points.
+    pub grid: [usize; 2],
+    /// FIRE at fixed box per grid point: force tolerance (eV/Å) and force evaluations.
+    pub scan_ftol: f64,
+    pub scan_max_iter: usize,
+    /// Final relaxation of the best translation (with the box relaxed along z).
+    pub final_ftol: f64,
+    pub final_max_iter: usize,
+}
+
+impl Default for ScanSettings {
+    fn default() -> Self {
+        ScanSettings { grid: [3, 3], scan_ftol: 0.02, scan_max_iter: 400, final_ftol: 1e-3, final_max_iter: 4000 }
+    }
+}
+
+/// One grid point of the scan.
+#[derive(Debug, Clone, Serialize)]
+pub struct ScanPoint {
+    pub shift_a: [f64; 2],
+    pub atoms: usize,
+    pub removed: usize,
+    pub energy_ev: f64,
+    pub gamma_j_m2: f64,
+}
+
+/// A relaxed bicrystal with its boundary energy.
+#[derive(Debug, Clone)]
+pub struct RelaxedGb {
+    pub system: System,
+    /// Grain (0 = A, 1 = B) of atom id, at index id − 1.
+    pub grain_of_id: Vec<u8>,
+    /// The two boundary planes after relaxation (z, Å; periodic in Lz).
+    pub boundary_z: [f64; 2],
+    pub cell: CellChoice,
+    pub shift_a: [f64; 2],
+    pub gamma_j_m2: f64,
+    pub area_a2: f64,
+    pub energy_ev: f64,
+    pub e_coh_ev: f64,
+    pub scan: Vec<ScanPoint>,
+    pub removed: usize,
+    /// Ni and Al counts.
+    pub counts: [usize; 2],
+}
+
+fn gamma(e: f64, n: usize, e_coh: f64, area: f64) -> f64 {
+    ev_a2_to_j_m2((e - n as f64 * e_coh) / (2.0 * area))
+}
+
+/// Scans rigid in-plane translations of grain B on a grid over one lattice period of grain B,
+/// relaxing each at fixed box (coarse), then relaxes the lowest-energy one fully with the box
+/// relaxed along z, and returns it with γ_gb.
+pub fn scan_and_relax(
+    spec: &BicrystalSpec,
+    eam: &Arc<Eam>,
+    e_coh: f64,
+    s: &ScanSettings,
+    progress: &mut dyn FnMut(&str),
+) -> Result<RelaxedGb, MdError> {
+    if s.grid[0] == 0 || s.grid[1] == 0 {
+        return Err(MdError::Invalid("the translation grid needs at least one point along x and y".into()));
+    }
+    let base = build(spec).map_err(MdError::Invalid)?;
+    let cell = base.cell.clone();
+    // One lattice period of grain B along x and y, in the strained box.
+    let period = [cell.length_xy[0] / cell.repeats_b[0] as f64, cell.length_xy[1] / cell.repeats_b[1] as f64];
+    let area = cell.length_xy[0] * cell.length_xy[1];
+    let mut scan = Vec::new();
+    let mut best: Option<(f64, [f64; 2])> = None;
+    let total = s.grid[0] * s.grid[1];
+    for i in 0..s.grid[0] {
+        for j in 0..s.grid[1] {
+            let shift = [period[0] * i as f64 / s.grid[0] as f64, period[1] * j as f64 / s.grid[1] as f64];
+            let mut sp = spec.clone();
+            sp.shift_b = [spec.shift_b[0] + shift[0], spec.shift_b[1] + shift[1]];
+            let b = build(&sp).map_err(MdError::Invalid)?;
+            let mut md = Md::new(to_system(&b, eam), eam.clone(), 1.0)?;
+            let r = fire(&mut md, &MinSettings { ftol: s.scan_ftol, max_iter: s.scan_max_iter, ..Default::default() })?;
+            let g = gamma(r.energy_ev, b.positions.len(), e_coh, area);
+            progress(&format!(
+                "translation {}/{total}: shift ({:.3}, {:.3}) Å, {} atoms ({} removed), γ ≈ {:.3} J/m²",
+                scan.len() + 1,
+                sp.shift_b[0],
+                sp.shift_b[1],
+                b.positions.len(),
+                b.removed,
+                g
+            ));
+            scan.push(ScanPoint {
+                shift_a: sp.shift_b,
+                atoms: b.positions.len(),
+                removed: b.removed,
+                energy_ev: r.energy_ev,
+                gamma_j_m2: g,
+            });
+            if best.is_none_or(|(gb, _)| g < gb) {
+                best = Some((g, sp.shift_b));
+            }
+        }
+    }
+    let (_, shift) = best.expect("at least one grid point");
+    let mut sp = spec.clone();
+    sp.shift_b = shift;
+    let b = build(&sp).map_err(MdError::Invalid)?;
+    let mut md = Md::new(to_system(&b, eam), eam.clone(), 1.0)?;
+    let r = minimize(
+        &mut md,
+        &MinSettings {
+            ftol: s.final_ftol,
+            max_iter: s.final_max_iter,
+            box_relax: BoxRelax::Z,
+            ptol_bar: 50.0,
+            max_box_iter: 25,
+            ..Default::default()
+        },
+    )?;
+    let lz0 = b.box_lengths[2];
+    let lz = md.sys.bx.len[2];
+    let g = gamma(r.energy_ev, b.positions.len(), e_coh, area);
+    progress(&format!(
+        "relaxed best translation ({:.3}, {:.3}) Å: γ_gb = {:.4} J/m², Lz {:.3} → {:.3} Å, Pzz {:.1} bar ({})",
+        shift[0], shift[1], g, lz0, lz, r.pressure_bar[2], r.reason
+    ));
+    let mut sys = md.sys;
+    sys.wrap_all();
+    let guess = [b.boundary_z[0] * lz / lz0, b.boundary_z[1] * lz / lz0];
+    let grain_of_id = b.grain.clone();
+    let boundary_z = locate_boundaries(&sys, &grain_of_id, guess);
+    let counts = [b.species.iter().filter(|s| **s == 0).count(), b.species.iter().filter(|s| **s == 1).count()];
+    Ok(RelaxedGb {
+        system: sys,
+        grain_of_id,
+        boundary_z,
+        cell,
+        shift_a: shift,
+        gamma_j_m2: g,
+        area_a2: area,
+        energy_ev: r.energy_ev,
+        e_coh_ev: e_coh,
+        scan,
+        removed: b.removed,
+        counts,
+    })
+}
+
+/// Periodic z offset in (−Lz/2, Lz/2].
+pub fn dz_periodic(z: f64, c: f64, lz: f64) -> f64 {
+    let d = z - c;
+    d - lz * (d / lz).round()
+}
+
+/// Refines the two boundary planes from the grain labels: for each guess (boundary 0 has grain A
+/// below and B above, boundary 1 the reverse), the midpoint between the highest atom of the lower
+/// grain and the lowest atom of the upper grain within ±8 Å of the guess.
+pub fn locate_boundaries(sys: &System, grain_of_id: &[u8], guess: [f64; 2]) -> [f64; 2] {
+    let lz = sys.bx.len[2];
+    let mut out = guess;
+    for (k, &c) in guess.iter().enumerate() {
+        let lower = if k == 0 { 0u8 } else { 1u8 };
+        let (mut top_lower, mut bottom_upper) = (f64::NEG_INFINITY, f64::INFINITY);
+        for i in 0..sys.len() {
+            let d = dz_periodic(sys.x[i][2], c, lz);
+            if d.abs() > 8.0 {
+                continue;
+            }
+            let g = grain_of_id[(sys.id[i] - 1) as usize];
+            if g == lower && d < 2.0 {
+                top_lower = top_lower.max(d);
+            } else if g != lower && d > -2.0 {
+                bottom_upper = bottom_upper.min(d);
+            }
+        }
+        if top_lower.is_finite() && bottom_upper.is_finite() {
+            out[k] = c + 0.5 * (top_lower + bottom_upper);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eam::EamTables;
+
+    fn potential() -> Option<Arc<Eam>> {
+        let p = crate::shared_dir().join("potentials/Mishin-Ni-Al-2009.eam.alloy");
+        if !p.exists() {
+            eprintln!("skipping: {} is missing (set SINTERSCALE_SHARED)", p.display());
+            return None;
+        }
+        Some(b2_potential(EamTables::read(&p).unwrap()).unwrap())
+    }
+
+    /// The System keeps every atom, its species (type 0 = Ni, 1 = Al), its position and the
+    /// id ↔ builder-index map; masses come from the potential.
+    #[test]
+    fn bicrystal_to_system_keeps_atoms_and_species() {
+        let Some(eam) = potential() else { return };
+        let mut spec = BicrystalSpec::new("[100-110]", 2.8319899).unwrap();
+        spec.grain_thickness = 10.0;
+        let b = build(&spec).unwrap();
+        let sys = to_system(&b, &eam);
+        assert_eq!(sys.len(), b.positions.len());
+        assert_eq!(sys.type_names, vec!["Ni".to_string(), "Al".to_string()]);
+        assert!((sys.type_mass[0] - 58.69).abs() < 0.01 && (sys.type_mass[1] - 26.98).abs() < 0.01, "{:?}", sys.type_mass);
+        let counts = sys.type_counts();
+        assert_eq!(counts[0], b.species.iter().filter(|s| **s == 0).count());
+        assert_eq!(counts[1], b.species.iter().filter(|s| **s == 1).count());
+        for i in 0..sys.len() {
+            let k = (sys.id[i] - 1) as usize;
+            assert_eq!(sys.typ[i], b.species[k] as u32);
+            for d in 0..3 {
+                assert!((sys.x[i][d] - b.positions[k][d]).abs() < 1e-9);
+            }
+        }
+        // The refined boundary planes lie within one interplanar spacing of the builder's.
+        let z = locate_boundaries(&sys, &b.grain, b.boundary_z);
+        for k in 0..2 {
+            assert!(dz_periodic(z[k], b.boundary_z[k], b.box_lengths[2]).abs() < 1.5, "{z:?} vs {:?}", b.boundary_z);
+        }
+    }
+
+    /// A perfect crystal split into "two grains" of the same orientation has γ = 0 against the
+    /// B2 reference: the energy bookkeeping of γ_gb is consistent.
+    #[test]
+    fn gamma_of_perfect_crystal_is_zero() {
+        let Some(eam) = potential() else { return };
+        let (a0, ecoh) = b2_reference(&eam, 2.85).unwrap();
+        assert!((a0 - 2.8319899).abs() < 1e-4, "{a0}");
+        let names: Vec<String> = B2_SPECIES.iter().map(|s| s.to_string()).collect();
+        let sys = Lattice::new(LatticeKind::B2, a0).build([4, 4, 6], &names, &[58.69, 26.98]);
+        let n = sys.len();
+        let md = Md::new(sys, eam.clone(), 1.0).unwrap();
+        let g = gamma(md.potential_energy(), n, ecoh, 16.0 * a0 * a0);
+        assert!(g.abs() < 1e-6, "{g}");
+    }
+}
