@@ -305,6 +305,8 @@ impl Default for OutputSection {
 /// A validated, ready-to-run press problem.
 #[derive(Debug, Clone)]
 pub struct PressSetup {
+    /// The config file it came from (for messages).
+    pub config: PathBuf,
     pub title: String,
     pub material: ElasticMaterial,
     pub packing: Packing,
@@ -477,6 +479,7 @@ pub fn setup(cfg: PressConfig, path: &Path) -> Result<PressSetup, InputError> {
     let inner_f = c.range("output.inner_radius_fraction", o.inner_radius_fraction, Some((0.0, false)), Some((1.0, true)))?;
     let margin = c.non_negative("output.inner_margin_diameters", o.inner_margin_diameters)?;
     Ok(PressSetup {
+        config: path.to_path_buf(),
         title: cfg.title.clone(),
         material,
         packing,
@@ -741,6 +744,13 @@ fn run_from(
             w.run(k);
             pr.wall_s += t0.elapsed().as_secs_f64();
             pr.done += k;
+            if !w.particles.pos.iter().all(|x| x.is_finite()) || !w.particles.kinetic_energy().is_finite() {
+                return Err(InputError::Invalid {
+                    file: s.config.clone(),
+                    key: "time.dt_s".into(),
+                    message: format!("the run became unstable at step {} (non-finite positions); use a smaller time step", w.step),
+                });
+            }
             if w.step.is_multiple_of(chunk(s.csv_every)) || pr.done == steps {
                 table.push(row(&w.measure(Some(s.inner)), phase));
             }

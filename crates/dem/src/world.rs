@@ -545,11 +545,26 @@ impl<L: ContactLaw> World<L> {
             return;
         }
         let cut_extra = self.law.max_gap() + self.params.skin;
-        let cell = 2.0 * self.particles.r_max() + cut_extra;
+        let mut cell = 2.0 * self.particles.r_max() + cut_extra;
         let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
         for x in &self.particles.pos {
             lo = lo.min(*x);
             hi = hi.max(*x);
+        }
+        // a particle far away (an escaped or exploded one) must not make the grid huge: cells may
+        // be larger than the cutoff, never smaller
+        let span = (hi - lo).max(DVec3::ZERO);
+        let count = |c: f64| ((span.x / c).floor() + 1.0) * ((span.y / c).floor() + 1.0) * ((span.z / c).floor() + 1.0);
+        let max_cells = (8 * n).max(64) as f64;
+        let too_many = |c: f64| {
+            let k = count(c);
+            k.is_nan() || k > max_cells
+        };
+        if too_many(cell) {
+            cell = cell.max(span.max_element() / max_cells);
+            while too_many(cell) && cell.is_finite() {
+                cell *= 1.5;
+            }
         }
         let dims = ((hi - lo) / cell).floor().as_uvec3() + glam::UVec3::ONE;
         let (nx, ny, nz) = (dims.x as usize, dims.y as usize, dims.z as usize);

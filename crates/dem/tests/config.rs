@@ -160,3 +160,15 @@ fn resume_from_checkpoint_is_bit_for_bit() {
     assert_eq!(ca.lines().count(), cb.lines().count());
     assert_eq!(ca.lines().last(), cb.lines().last());
 }
+
+#[test]
+fn unstable_time_step_is_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // dt = 30 Rayleigh times: the contacts explode
+    let text =
+        format!("{GOOD}[settle]\nsteps = 3000\n[time]\ndt_s = 1e-7\ngravity_m_s2 = 1e7\n[output]\ndir = \"{}\"\n", d.join("out").display());
+    let s = press::load(&write(d, "unstable.toml", &text)).unwrap();
+    let e = press::run(&s, &mut |_| {}).err().expect("must fail");
+    assert!(e.to_string().contains("time.dt_s") && e.to_string().contains("unstable"), "{e}");
+}
