@@ -169,6 +169,6 @@ fn unstable_time_step_is_reported() {
     let text =
         format!("{GOOD}[settle]\nsteps = 3000\n[time]\ndt_s = 1e-7\ngravity_m_s2 = 1e7\n[output]\ndir = \"{}\"\n", d.join("out").display());
     let s = press::load(&write(d, "unstable.toml", &text)).unwrap();
-    let e = press::run(&s, &mut |_| {}).err().expect("must fail");
+    let e = press::run(&s, &mut |_| {}).expect_err("must fail");
     assert!(e.to_string().contains("time.dt_s") && e.to_string().contains("unstable"), "{e}");
 }
