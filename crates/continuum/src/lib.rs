@@ -15,6 +15,7 @@
 
 pub mod case;
 pub mod closed_form;
+pub mod dem_series;
 pub mod extract;
 pub mod moduli;
 pub mod point;

@@ -1,0 +1,241 @@
+//! Viscous moduli along a DEM die-pressing run (MODEL.md §3; the paper's §5.3, Figs. 8–9).
+//!
+//! Input is the run's time series: temperature, relative density, punch height h, and the
+//! Love–Weber averaged axial and radial stresses and sintering stress. Over a moving window the
+//! stresses are averaged and the axial strain rate is the slope of ln h (a least-squares line,
+//! which smooths the servo's jitter); in a rigid die ε̇_r = 0. The viscous rate removes the
+//! thermal part, ε̇_v = ε̇ − α Ṫ I. The elastic part C⁻¹ : σ̇ is not removed: it vanishes where
+//! the stresses are steady (the hold under a constant punch pressure), which is where the moduli
+//! should be read; every sample carries the relative stress change over its window so that the
+//! caller can see where that holds. Eq. 14 then gives η_s and η_v ([`crate::extract`]).
+
+use crate::extract::moduli_from_principal;
+use crate::moduli::{ModuliSample, Pchip};
+use serde::Serialize;
+
+/// A DEM run's series (SI, tension positive), one entry per output row.
+#[derive(Debug, Clone, Default)]
+pub struct DieSeries {
+    pub time_s: Vec<f64>,
+    pub temperature_k: Vec<f64>,
+    pub relative_density: Vec<f64>,
+    pub punch_height_m: Vec<f64>,
+    pub sigma_z_pa: Vec<f64>,
+    pub sigma_r_pa: Vec<f64>,
+    pub sigma_sint_pa: Vec<f64>,
+}
+
+/// One windowed sample of the moduli along a run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RunSample {
+    pub time_s: f64,
+    pub temperature_k: f64,
+    pub relative_density: f64,
+    pub sigma_z_pa: f64,
+    pub sigma_r_pa: f64,
+    pub sigma_sint_pa: f64,
+    /// Total axial strain rate ḣ/h, 1/s.
+    pub strain_rate_z_per_s: f64,
+    pub eta_s_pa_s: Option<f64>,
+    pub eta_v_pa_s: Option<f64>,
+    /// |Δσ_z| over the window relative to |σ_z|: small where the elastic part is negligible.
+    pub stress_change: f64,
+}
+
+/// Windowed moduli along `s`: windows of `window_s`, centred every `window_s/2`, over
+/// [t_from, t_to]; `alpha` the linear thermal expansion coefficient (1/K).
+pub fn moduli_along_run(s: &DieSeries, window_s: f64, alpha: f64, t_from: f64, t_to: f64) -> Result<Vec<RunSample>, String> {
+    let n = s.time_s.len();
+    for (name, v) in [
+        ("temperature_k", &s.temperature_k),
+        ("relative_density", &s.relative_density),
+        ("punch_height_m", &s.punch_height_m),
+        ("sigma_z_pa", &s.sigma_z_pa),
+        ("sigma_r_pa", &s.sigma_r_pa),
+        ("sigma_sint_pa", &s.sigma_sint_pa),
+    ] {
+        if v.len() != n {
+            return Err(format!("series column {name} has {} rows, time_s has {n}", v.len()));
+        }
+    }
+    if !(window_s > 0.0) || n < 3 {
+        return Err("a moduli extraction needs a positive window and at least 3 rows".into());
+    }
+    let mut out = Vec::new();
+    let mut centre = t_from.max(s.time_s[0]) + 0.5 * window_s;
+    let t_end = t_to.min(s.time_s[n - 1]);
+    while centre + 0.5 * window_s <= t_end + 1e-12 * window_s {
+        let (lo, hi) = (centre - 0.5 * window_s, centre + 0.5 * window_s);
+        let idx: Vec<usize> = (0..n).filter(|&k| s.time_s[k] >= lo && s.time_s[k] <= hi).collect();
+        centre += 0.5 * window_s;
+        if idx.len() < 3 {
+            continue;
+        }
+        let m = idx.len() as f64;
+        let mean = |v: &[f64]| idx.iter().map(|&k| v[k]).sum::<f64>() / m;
+        let t: Vec<f64> = idx.iter().map(|&k| s.time_s[k]).collect();
+        let slope = |y: Vec<f64>| {
+            let (tm, ym) = (t.iter().sum::<f64>() / m, y.iter().sum::<f64>() / m);
+            let sxx: f64 = t.iter().map(|x| (x - tm) * (x - tm)).sum();
+            let sxy: f64 = t.iter().zip(&y).map(|(x, v)| (x - tm) * (v - ym)).sum();
+            sxy / sxx
+        };
+        let ez = slope(idx.iter().map(|&k| s.punch_height_m[k].ln()).collect());
+        let tdot = slope(idx.iter().map(|&k| s.temperature_k[k]).collect());
+        let (sz, sr, ss) = (mean(&s.sigma_z_pa), mean(&s.sigma_r_pa), mean(&s.sigma_sint_pa));
+        let th = alpha * tdot;
+        let e14 = moduli_from_principal([sz, sr, sr], [ez - th, -th, -th], ss);
+        let (k0, k1) = (idx[0], idx[idx.len() - 1]);
+        out.push(RunSample {
+            time_s: mean(&s.time_s),
+            temperature_k: mean(&s.temperature_k),
+            relative_density: mean(&s.relative_density),
+            sigma_z_pa: sz,
+            sigma_r_pa: sr,
+            sigma_sint_pa: ss,
+            strain_rate_z_per_s: ez,
+            eta_s_pa_s: e14.eta_s_pa_s,
+            eta_v_pa_s: e14.eta_v_pa_s,
+            stress_change: (s.sigma_z_pa[k1] - s.sigma_z_pa[k0]).abs() / sz.abs().max(f64::MIN_POSITIVE),
+        });
+    }
+    Ok(out)
+}
+
+/// The samples with both moduli positive, as moduli-table samples.
+pub fn table_samples(samples: &[RunSample]) -> Vec<ModuliSample> {
+    samples
+        .iter()
+        .filter_map(|s| match (s.eta_s_pa_s, s.eta_v_pa_s) {
+            (Some(es), Some(ev)) if es > 0.0 && ev > 0.0 && s.sigma_sint_pa > 0.0 => {
+                Some(ModuliSample { relative_density: s.relative_density, eta_s_pa_s: es, eta_v_pa_s: ev, sigma_sint_pa: s.sigma_sint_pa })
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+/// How well several runs' moduli collapse onto one curve of density.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Collapse {
+    /// The common density range of the runs.
+    pub density_range: (f64, f64),
+    /// (max − min)/geometric mean of the runs' values at each density of the common range,
+    /// for η_s and η_v: median and largest.
+    pub eta_s_spread_median: f64,
+    pub eta_s_spread_max: f64,
+    pub eta_v_spread_median: f64,
+    pub eta_v_spread_max: f64,
+    pub points: usize,
+}
+
+fn spread_at(runs: &[Vec<ModuliSample>], rho: f64, pick: fn(&ModuliSample) -> f64) -> f64 {
+    let vals: Vec<f64> = runs
+        .iter()
+        .map(|r| {
+            let x: Vec<f64> = r.iter().map(|s| s.relative_density).collect();
+            let y: Vec<f64> = r.iter().map(|s| pick(s).ln()).collect();
+            Pchip::new(x, y).eval(rho).exp()
+        })
+        .collect();
+    let (lo, hi) = vals.iter().fold((f64::INFINITY, 0f64), |(a, b), &v| (a.min(v), b.max(v)));
+    let gm = (vals.iter().map(|v| v.ln()).sum::<f64>() / vals.len() as f64).exp();
+    (hi - lo) / gm
+}
+
+/// Spread of the runs' moduli at `points` densities across their common range. Each run's
+/// samples must be sorted by density with distinct densities; runs whose densities do not
+/// overlap give an error.
+pub fn collapse(runs: &[Vec<ModuliSample>], points: usize) -> Result<Collapse, String> {
+    if runs.len() < 2 || runs.iter().any(|r| r.len() < 2) {
+        return Err("the collapse measure needs at least 2 runs with 2 or more samples each".into());
+    }
+    let lo = runs.iter().map(|r| r[0].relative_density).fold(f64::MIN, f64::max);
+    let hi = runs.iter().map(|r| r[r.len() - 1].relative_density).fold(f64::MAX, f64::min);
+    if hi <= lo {
+        return Err(format!("the runs' density ranges do not overlap (common range [{lo:.4}, {hi:.4}])"));
+    }
+    let rhos: Vec<f64> = (0..points).map(|k| lo + (hi - lo) * (k as f64 + 0.5) / points as f64).collect();
+    let med = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        (v[v.len() / 2], v[v.len() - 1])
+    };
+    let (sm, sx) = med(rhos.iter().map(|&r| spread_at(runs, r, |s| s.eta_s_pa_s)).collect());
+    let (vm, vx) = med(rhos.iter().map(|&r| spread_at(runs, r, |s| s.eta_v_pa_s)).collect());
+    Ok(Collapse {
+        density_range: (lo, hi),
+        eta_s_spread_median: sm,
+        eta_s_spread_max: sx,
+        eta_v_spread_median: vm,
+        eta_v_spread_max: vx,
+        points,
+    })
+}
+
+/// Sorts samples by density and keeps one per distinct density (the later one).
+pub fn sorted_unique(mut v: Vec<ModuliSample>) -> Vec<ModuliSample> {
+    v.sort_by(|a, b| a.relative_density.total_cmp(&b.relative_density));
+    v.dedup_by(|b, a| (b.relative_density - a.relative_density).abs() < 1e-12);
+    v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::moduli::{ModuliSource, Skorokhod, TemperatureScaling};
+
+    /// A die run made by the closed-form model: ρ̇ = ρ (P + σ_sint)/(η_v + 4η_s/3), with the
+    /// wall stress of the model; the windowed extraction must return the model's moduli.
+    #[test]
+    fn recovers_the_moduli_of_a_synthetic_die_run() {
+        let m = Skorokhod::new(4e10, 2.0, 4e-6, TemperatureScaling::None);
+        let p = 30e6;
+        let (mut rho, mut h, dt) = (0.6, 30e-6, 0.5);
+        let mut s = DieSeries::default();
+        for k in 0..4000 {
+            let mo = m.moduli(rho, 1673.0);
+            let (es, ev, ss) = (mo.eta_s_pa_s, mo.eta_v_pa_s, mo.sigma_sint_pa);
+            let rate = rho * (p + ss) / (ev + 4.0 * es / 3.0);
+            let sz = -p;
+            let sr = ss + (ev - 2.0 * es / 3.0) / (ev + 4.0 * es / 3.0) * (sz - ss);
+            s.time_s.push(k as f64 * dt);
+            s.temperature_k.push(1673.0);
+            s.relative_density.push(rho);
+            s.punch_height_m.push(h);
+            s.sigma_z_pa.push(sz);
+            s.sigma_r_pa.push(sr);
+            s.sigma_sint_pa.push(ss);
+            // exact for this step to first order; the window fit is second order in dt
+            let r_new = rho + rate * dt;
+            h *= rho / r_new;
+            rho = r_new;
+        }
+        let out = moduli_along_run(&s, 50.0, 15e-6, 0.0, 2000.0).unwrap();
+        assert!(out.len() > 50);
+        for x in &out {
+            let mo = m.moduli(x.relative_density, 1673.0);
+            assert!((x.eta_v_pa_s.unwrap() / mo.eta_v_pa_s - 1.0).abs() < 2e-3, "{x:?} vs {mo:?}");
+            assert!((x.eta_s_pa_s.unwrap() / mo.eta_s_pa_s - 1.0).abs() < 2e-3, "{x:?} vs {mo:?}");
+        }
+        let samples = table_samples(&out);
+        let c = collapse(&[sorted_unique(samples.clone()), sorted_unique(samples)], 10).unwrap();
+        assert!(c.eta_v_spread_max < 1e-12);
+    }
+
+    #[test]
+    fn collapse_measures_a_known_offset() {
+        let mk = |f: f64| -> Vec<ModuliSample> {
+            (0..10)
+                .map(|k| {
+                    let r = 0.6 + 0.03 * k as f64;
+                    ModuliSample { relative_density: r, eta_s_pa_s: f * r, eta_v_pa_s: f * r / (1.0 - r), sigma_sint_pa: 1e6 }
+                })
+                .collect()
+        };
+        // Two runs differing by a factor 1.1 everywhere: spread (1.1 − 1)/sqrt(1.1).
+        let c = collapse(&[mk(1.0), mk(1.1)], 8).unwrap();
+        let expect = 0.1 / 1.1f64.sqrt();
+        assert!((c.eta_s_spread_median - expect).abs() < 1e-12 && (c.eta_v_spread_max - expect).abs() < 1e-12, "{c:?}");
+        assert!(collapse(&[mk(1.0)], 8).is_err());
+    }
+}
