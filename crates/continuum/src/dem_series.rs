@@ -58,7 +58,7 @@ pub fn moduli_along_run(s: &DieSeries, window_s: f64, alpha: f64, t_from: f64, t
             return Err(format!("series column {name} has {} rows, time_s has {n}", v.len()));
         }
     }
-    if !(window_s > 0.0) || n < 3 {
+    if window_s.is_nan() || window_s <= 0.0 || n < 3 {
         return Err("a moduli extraction needs a positive window and at least 3 rows".into());
     }
     let mut out = Vec::new();
