@@ -14,6 +14,7 @@ pub mod bicrystal;
 pub mod checkpoint;
 pub mod dynamics;
 pub mod eam;
+pub mod elastic;
 pub mod force;
 pub mod gb;
 pub mod io;

@@ -59,6 +59,13 @@ pub struct StudyConfig {
     pub analysis: AnalysisConfig,
     #[serde(default)]
     pub card: CardConfig,
+    /// Also compute C_ij → E, ν and γ_s of (100)/(110) at 0 K (seconds), and Ψ from γ_gb, γ_s.
+    #[serde(default = "d_true")]
+    pub static_properties: bool,
+}
+
+fn d_true() -> bool {
+    true
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -150,6 +157,19 @@ pub struct AnalysisConfig {
     /// atoms): how D_gb depends on the slab width.
     #[serde(default)]
     pub extra_slab_widths_nm: Vec<f64>,
+    /// Drift removal of the bicrystal: `grains` (per grain, from the interiors; the default),
+    /// `global` (one centre of mass) or `none`.
+    #[serde(default)]
+    pub drift: DriftMode,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DriftMode {
+    #[default]
+    Grains,
+    Global,
+    None,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -480,6 +500,10 @@ pub struct StudySummary {
     pub card: PathBuf,
     pub plot: Option<[PathBuf; 2]>,
     pub reused_runs: usize,
+    pub elastic: Option<crate::elastic::Elastic>,
+    pub surfaces: Vec<crate::elastic::Surface>,
+    /// Ψ from 2 γ_s cos(Ψ/2) = γ_gb with the mean γ_s and the mean γ_gb, degrees.
+    pub dihedral_angle_deg: Option<f64>,
 }
 
 fn resolve(base: &Path, p: &Path, sub: &str) -> PathBuf {
@@ -531,6 +555,22 @@ pub fn run_study(cfg: &StudyConfig, file: &Path, progress: &mut dyn FnMut(&str))
     let eam = b2_potential(EamTables::read(&pot)?)?;
     let (a0, e_coh) = b2_reference(&eam, 2.83)?;
     progress(&format!("B2 reference: a0 = {a0:.6} Å, E_coh = {e_coh:.6} eV/atom"));
+    let statics = if cfg.static_properties {
+        let el = crate::elastic::elastic_constants(&eam, a0, 1e-4)?;
+        let su = crate::elastic::surface_energies(&eam, a0, e_coh)?;
+        progress(&format!(
+            "C11, C12, C44 = {:.2}, {:.2}, {:.2} GPa → E = {:.1} GPa, ν = {:.3} (VRH); γ_s {}",
+            el.c11_gpa,
+            el.c12_gpa,
+            el.c44_gpa,
+            el.youngs_gpa,
+            el.poisson,
+            su.iter().map(|x| format!("{} {:.3} J/m²", x.plane, x.gamma_j_m2)).collect::<Vec<_>>().join(", ")
+        ));
+        Some((el, su))
+    } else {
+        None
+    };
     let mut structures = Vec::new();
     let mut runs = Vec::new();
     let mut reused = 0;
@@ -577,7 +617,7 @@ pub fn run_study(cfg: &StudyConfig, file: &Path, progress: &mut dyn FnMut(&str))
             runs.push(r);
         }
     }
-    finish(cfg, file, &out, a0, e_coh, structures, runs, reused, progress)
+    finish(cfg, file, &out, a0, e_coh, structures, runs, reused, statics, progress)
 }
 
 /// The relaxed bicrystal (cached in OUTPUT/structures).
@@ -896,7 +936,11 @@ fn analyse(
             if cnt[0] > 0 && cnt[1] > 0 {
                 sliding = Some([0, 1].map(|d| dsum[1][d] / cnt[1] as f64 - dsum[0][d] / cnt[0] as f64));
             }
-            let drift = Drift::Grains { grain_of_atom, source: interior };
+            let drift = match a.drift {
+                DriftMode::Grains => Drift::Grains { grain_of_atom, source: interior },
+                DriftMode::Global => Drift::Global,
+                DriftMode::None => Drift::None,
+            };
             let hw = 0.5 * a.slab_width_nm * 10.0;
             for (sp, mask) in &masks {
                 let spec = MsdSpec {
@@ -1046,6 +1090,7 @@ fn finish(
     structures: Vec<GbInfo>,
     runs: Vec<RunResult>,
     reused: usize,
+    statics: Option<(crate::elastic::Elastic, Vec<crate::elastic::Surface>)>,
     progress: &mut dyn FnMut(&str),
 ) -> Result<StudySummary, MdError> {
     // D per T.
@@ -1190,6 +1235,39 @@ fn finish(
             run_ref(&format!("0 K γ_gb after the translation scan, mean of {}", list.join(", "))),
         ));
     }
+    card.properties.lattice_constant =
+        Quantity::new(a0, "Å", Dimension::Length, SourceKind::Md, run_ref("B2 relaxed to zero pressure at 0 K"));
+    card.properties.atomic_volume =
+        Quantity::new(crate::properties::atomic_volume_b2(a0), "Å3", Dimension::Volume, SourceKind::Derived, run_ref("Ω = a³/2 at 0 K"));
+    let mut dihedral = None;
+    if let Some((el, su)) = &statics {
+        let what = format!(
+            "C11, C12, C44 = {:.2}, {:.2}, {:.2} GPa at 0 K by ±1e-4 strains, Voigt–Reuss–Hill",
+            el.c11_gpa, el.c12_gpa, el.c44_gpa
+        );
+        card.properties.youngs_modulus = Quantity::new(el.youngs_gpa, "GPa", Dimension::Pressure, SourceKind::Md, run_ref(&what));
+        card.properties.poisson_ratio = Quantity::new(el.poisson, "1", Dimension::Dimensionless, SourceKind::Md, run_ref(&what));
+        let gs = su.iter().map(|x| x.gamma_j_m2).sum::<f64>() / su.len() as f64;
+        let list = su.iter().map(|x| format!("{} {:.3}", x.plane, x.gamma_j_m2)).collect::<Vec<_>>().join(", ");
+        card.properties.surface_energy =
+            Quantity::new(gs, "J/m2", Dimension::ArealEnergy, SourceKind::Md, run_ref(&format!("0 K relaxed slabs, mean of {list} J/m²")));
+        if !structures.is_empty() {
+            let gg = structures.iter().map(|s| s.gamma_gb_j_m2).sum::<f64>() / structures.len() as f64;
+            match crate::properties::dihedral_angle(gs, gg) {
+                Ok(psi) => {
+                    dihedral = Some(psi.to_degrees());
+                    card.properties.dihedral_angle = Quantity::new(
+                        psi.to_degrees(),
+                        "deg",
+                        Dimension::Angle,
+                        SourceKind::Derived,
+                        run_ref(&format!("Young: 2 γ_s cos(Ψ/2) = γ_gb with γ_s = {gs:.3}, γ_gb = {gg:.3} J/m² (0 K)")),
+                    );
+                }
+                Err(e) => notes.push(e),
+            }
+        }
+    }
     if cfg.card.use_for_dem && !gb_fits.is_empty() {
         let k = gb_fits.len() as f64;
         let d0 = gb_fits.iter().map(|f| f.d0_m2_s).sum::<f64>() / k;
@@ -1224,6 +1302,9 @@ fn finish(
         card: card_path,
         plot,
         reused_runs: reused,
+        elastic: statics.as_ref().map(|s| s.0.clone()),
+        surfaces: statics.map(|s| s.1).unwrap_or_default(),
+        dihedral_angle_deg: dihedral,
     };
     write_json(&out.join("summary.json"), &summary)?;
     Ok(summary)
@@ -1267,6 +1348,21 @@ mod tests {
         assert!(e.contains("bulk.vacancy_species"), "{e}");
         let e = err_of(d.path(), &format!("{ok}[md]\nequilibration_ps = -1\n"));
         assert!(e.contains("md.equilibration_ps"), "{e}");
+    }
+
+    /// The shipped study examples parse and pass the checks.
+    #[test]
+    fn shipped_examples_load() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/md");
+        let mut n = 0;
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.file_name().unwrap().to_string_lossy().starts_with("gb-diffusion") {
+                load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+                n += 1;
+            }
+        }
+        assert!(n >= 2);
     }
 
     const TINY: &str = r#"
@@ -1323,6 +1419,13 @@ interior_distance_a = 3.0
         assert_eq!(g.source, SourceKind::Md);
         assert!((g.value - full.structures[0].gamma_gb_j_m2).abs() < 1e-12);
         assert!(g.value > 0.2 && g.value < 3.0, "γ_gb {}", g.value);
+        // E, ν from the potential's C_ij (LAMMPS reference 190.87, 142.91, 121.49 GPa); Ψ obeys Young.
+        let e_ref = crate::properties::vrh_cubic(190.87, 142.91, 121.49);
+        assert_eq!(card.properties.youngs_modulus.source, SourceKind::Md);
+        assert!((card.properties.youngs_modulus.si / 1e9 - e_ref.youngs).abs() < 1.0);
+        assert!((card.properties.poisson_ratio.si - e_ref.poisson).abs() < 0.005);
+        let psi = card.properties.dihedral_angle.si;
+        assert!((2.0 * card.properties.surface_energy.si * (psi / 2.0).cos() - g.si).abs() < 1e-9);
         // Two temperatures give a fit and an md row; the DEM's gb_diffusion stays the base card's.
         let fit = full.fits.iter().find(|f| f.species == "all" && f.region == "gb").expect("a gb fit from two temperatures");
         let row = card.md_gb_diffusion.iter().find(|r| r.d0.source == SourceKind::Md && r.boundary == "[100-110]");
