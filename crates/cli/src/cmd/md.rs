@@ -225,6 +225,18 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
                 None => go()?,
             };
             let mut text = format!("B2 reference: a0 = {:.6} Å, E_coh = {:.6} eV/atom\n", s.a0_a, s.e_coh_ev);
+            if let Some(e) = &s.elastic {
+                text.push_str(&format!(
+                    "C11, C12, C44 = {:.2}, {:.2}, {:.2} GPa; E = {:.1} GPa, ν = {:.3} (VRH, 0 K)\n",
+                    e.c11_gpa, e.c12_gpa, e.c44_gpa, e.youngs_gpa, e.poisson
+                ));
+            }
+            for x in &s.surfaces {
+                text.push_str(&format!("γ_s{} = {:.3} J/m² ({})\n", x.plane, x.gamma_j_m2, x.faces));
+            }
+            if let Some(p) = s.dihedral_angle_deg {
+                text.push_str(&format!("Ψ = {p:.1}° (Young, mean γ_s and γ_gb)\n"));
+            }
             for g in &s.structures {
                 text.push_str(&format!(
                     "{}: γ_gb = {:.4} J/m² at shift ({:.3}, {:.3}) Å, {} atoms, strain {:.2} %\n",
