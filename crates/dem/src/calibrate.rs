@@ -12,7 +12,7 @@
 use serde::Serialize;
 
 /// A densification curve: times (s) and relative densities.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct Curve {
     pub time_s: Vec<f64>,
     pub relative_density: Vec<f64>,

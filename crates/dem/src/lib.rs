@@ -19,6 +19,7 @@ pub mod measure;
 pub mod packing;
 pub mod particles;
 pub mod press;
+pub mod sinter;
 pub mod sintering;
 pub mod vtk;
 pub mod walls;

@@ -19,10 +19,24 @@
 //!
 //! When a cold contact turns into a sintering one, F_e starts from the Hertz force it carried and
 //! u_s from the overlap that force does not explain, so the switch makes no jump.
+//!
+//! Choices: particle–wall contacts stay cold (the die and punch do not sinter to the powder).
+//! T_start = 1073 K by default (about 0.6 of NiAl's melting point 1911 K; below it the
+//! diffusivity of the card, D_gb(1073 K) ≈ 4e-15 m²/s, densifies nothing within a cycle).
+//! The tangential dashpot is explicit in the particle update, so its coefficient is capped at
+//! [`TANGENTIAL_CAP`] m*/Δt (without the cap the explicit update is unstable at low T, where
+//! η_t ∝ 1/D_eff is huge); the cap only acts where the tangential motion is frozen anyway.
 
-use crate::law::{ContactForce, ContactGeometry, ContactLaw, ContactState, HertzMindlin, StepContext, TangentialHistory};
+use crate::contacts::PairOut;
+use crate::law::{
+    pair_out, ContactForce, ContactGeometry, ContactLaw, ContactState, HertzMindlin, PairView, Partner, StepContext, TangentialHistory,
+};
 use sinterscale_core::arrhenius::Arrhenius;
 use sinterscale_core::constants::K_B_J_PER_K;
+
+/// Cap of the tangential dashpot, × m*/Δt: a sphere has up to ~12 contacts and a tangential
+/// force also spins it (effective mass m/3.5), so 1/(12 × 3.5) keeps the explicit update stable.
+pub const TANGENTIAL_CAP: f64 = 0.02;
 
 /// Sintering constants of one material (SI).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -129,6 +143,22 @@ impl SinteringLaw {
         s.sintering = 1.0;
         s.cold = TangentialHistory::default();
     }
+
+    /// The sintering force F_s a contact carries now (0 for a cold contact or a grown neck), N:
+    /// the attraction counted in σ_sint by `World::averaged_stress`.
+    pub fn sintering_force(&self, g: &ContactGeometry, s: &SinterState) -> f64 {
+        if s.sintering == 0.0 {
+            return 0.0;
+        }
+        let p = &self.params;
+        let r = 2.0 * g.r_eff;
+        let a = (4.0 * g.r_eff * g.overlap.max(0.0)).sqrt().max(p.a_min_fraction * r);
+        if a >= p.neck_limit(r) {
+            0.0
+        } else {
+            p.driving_force(r, a)
+        }
+    }
 }
 
 impl ContactLaw for SinteringLaw {
@@ -137,7 +167,7 @@ impl ContactLaw for SinteringLaw {
     #[inline]
     fn force(&self, g: &ContactGeometry, s: &mut SinterState, ctx: &StepContext) -> ContactForce {
         if s.sintering == 0.0 {
-            if ctx.temperature < self.params.t_start || g.overlap <= 0.0 {
+            if ctx.temperature < self.params.t_start || g.overlap <= 0.0 || matches!(g.partner, Partner::Wall(_)) {
                 return self.cold.force(g, &mut s.cold, ctx);
             }
             self.start(g, s);
@@ -165,7 +195,10 @@ impl ContactLaw for SinteringLaw {
         let c_n = 2.0 * p.damping_ratio * (g.m_eff * k_n).sqrt();
         let f_d = c_n * (v - v_s);
         let vt = g.v_rel - v * n;
-        let eta_tan = p.eta_t * std::f64::consts::PI * a * a * g.r_eff * g.r_eff / (2.0 * d_eff);
+        let mut eta_tan = p.eta_t * std::f64::consts::PI * a * a * g.r_eff * g.r_eff / (2.0 * d_eff);
+        if dt > 0.0 {
+            eta_tan = eta_tan.min(TANGENTIAL_CAP * g.m_eff / dt);
+        }
         ContactForce { normal: f_e - f_s + f_d, tangential: -eta_tan * vt }
     }
 
@@ -181,6 +214,31 @@ impl ContactLaw for SinteringLaw {
 
     fn name(&self) -> &'static str {
         "sintering"
+    }
+
+    /// Below T_start a block whose contacts are all cold goes through the Hertz–Mindlin kernel
+    /// (the same numbers as `force`, batched).
+    fn eval_pairs(&self, v: &PairView, ij: &[[u32; 2]], state: &mut [SinterState], out: &mut [PairOut], ctx: &StepContext) {
+        if ctx.temperature < self.params.t_start && state.iter().all(|s| s.sintering == 0.0) {
+            const B: usize = 128;
+            let mut h = [TangentialHistory::default(); B];
+            let mut lo = 0;
+            while lo < ij.len() {
+                let hi = (lo + B).min(ij.len());
+                for (k, s) in state[lo..hi].iter().enumerate() {
+                    h[k] = s.cold;
+                }
+                self.cold.eval_pairs(v, &ij[lo..hi], &mut h[..hi - lo], &mut out[lo..hi], ctx);
+                for (k, s) in state[lo..hi].iter_mut().enumerate() {
+                    s.cold = h[k];
+                }
+                lo = hi;
+            }
+            return;
+        }
+        for m in 0..ij.len() {
+            out[m] = pair_out(self, v, ij[m], &mut state[m], ctx);
+        }
     }
 }
 

@@ -3,7 +3,7 @@
 use crate::output::Ctx;
 use anyhow::{Context, Result};
 use clap::Subcommand;
-use sinterscale_dem::press;
+use sinterscale_dem::{calibrate, press, sinter};
 use std::path::PathBuf;
 
 #[derive(Subcommand)]
@@ -43,6 +43,140 @@ pub enum Cmd {
         #[arg(long)]
         resume: Option<PathBuf>,
     },
+    #[command(verbatim_doc_comment)]
+    /// Hot pressing: cold pressing, then heating under pressure, hold, optional cooling/unloading,
+    /// with the viscoelastic sintering contact above T_start (MODEL.md §2.3).
+    ///
+    /// The TOML config has the sections of `sinter dem press` (packing, contact, cold pressing)
+    /// plus [sinter]: the thermal cycle (initial_temperature_k, heating_rate_k_min,
+    /// hold_temperature_k, hold_min, cooling_rate_k_min, or temperature_schedule = [[t_s, T_K]]),
+    /// the pressure (pressure_pa or pressure_schedule = [[t_s, P_pa]]; pressures_pa = [...] makes
+    /// a sweep, one run per pressure into OUT/p-<MPa>MPa), d0b_m2_s and q_kj_mol (default: the
+    /// card's gb_diffusion), t_start_k, dt_s with automatic mass scaling, outputs. Writes
+    /// OUT/sinter.csv, OUT/press.csv, OUT/density.{png,svg}, OUT/stress.{png,svg}, VTK frames
+    /// (OUT/particles.pvd, with neck radii), OUT/checkpoint.bin and OUT/summary.json.
+    ///
+    /// Example: sinter dem sinter examples/dem/sinter-paper-30mpa.toml --json
+    ///          sinter dem sinter examples/dem/sinter-pressure-study.toml
+    ///          sinter dem sinter CONFIG.toml --d0b 1.24e-5 --out run-d0-1.24e-5
+    Sinter {
+        /// The sinter config (TOML).
+        config: PathBuf,
+        /// Output directory (overrides output.dir).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Worker threads (overrides time.threads; the result does not depend on it).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Override D0b of the grain-boundary diffusivity, m²/s.
+        #[arg(long)]
+        d0b: Option<f64>,
+        /// Override the packing seed (particles.seed) of a generated packing.
+        #[arg(long)]
+        seed: Option<u64>,
+    },
+    #[command(verbatim_doc_comment)]
+    /// Fit D0b to a measured densification curve with the DEM in the loop (MODEL.md §2.7).
+    ///
+    /// The cold-pressed compact is made once; each trial D0b reruns the thermal cycle of the
+    /// config. The cost is the sum of squared differences of relative density at the measured
+    /// times; ln D0b is bracketed downhill from the start and refined by golden section; the
+    /// 95 % interval comes from the residuals and the curve's sensitivity to ln D0b.
+    /// The curve: a CSV with `time_s,relative_density` (time from the start of heating), or a
+    /// hot-press log `time_s,temperature_k,punch_displacement_m,force_n` converted with
+    /// --die-diameter, --powder-mass, the card's theoretical density and --final-height (the
+    /// specimen height at the last log row). Lines starting with # are comments. Writes
+    /// OUT/calibration.json and OUT/calibration.{png,svg} (measured vs simulated).
+    ///
+    /// Example: sinter dem calibrate examples/dem/sinter-paper-30mpa.toml --measured examples/data/nial-synthetic-curve.csv --json
+    Calibrate {
+        /// The sinter config (TOML).
+        config: PathBuf,
+        /// The measured curve (CSV).
+        #[arg(long)]
+        measured: PathBuf,
+        /// Output directory (default OUT of the config + "-calibration").
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Starting D0b, m²/s (default 1.24e-5, the paper's value before its fit).
+        #[arg(long, default_value_t = 1.24e-5)]
+        d0_start: f64,
+        /// Search bracket for D0b, m²/s.
+        #[arg(long, default_value_t = 1e-7)]
+        d0_min: f64,
+        #[arg(long, default_value_t = 1e-2)]
+        d0_max: f64,
+        /// Tolerance on ln D0b.
+        #[arg(long, default_value_t = 0.01)]
+        tol: f64,
+        /// Hot-press log: die diameter (m), powder mass (kg), final specimen height (m).
+        #[arg(long)]
+        die_diameter: Option<f64>,
+        #[arg(long)]
+        powder_mass: Option<f64>,
+        #[arg(long)]
+        final_height: Option<f64>,
+        /// Override the packing seed of the simulated specimen.
+        #[arg(long)]
+        seed: Option<u64>,
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+}
+
+fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+    if let Some(t) = threads {
+        anyhow::ensure!(t >= 1, "--threads {t}: expected at least 1");
+    }
+    rayon::ThreadPoolBuilder::new().num_threads(threads.unwrap_or(0)).build().context("starting the worker threads")
+}
+
+fn sinter_text(s: &sinter::SinterSummary) -> String {
+    let w = &s.stage_wall_s;
+    format!(
+        "{}\n  particles {}, {} threads, D0b {:.4e} m²/s, Q {:.1} kJ/mol\n  wall {:.2} s: settle {:.2}, press {:.2}, heating {:.2}, hold {:.2}, cooling {:.2}\n  cold pressing: {} steps at dt {:.3e} s (mass scale {}), green density {:.4} (inner {:.4})\n  cycle: {} steps at dt {:.3e} s, mass scale {:.3e} (k_max {:.3e} N/m), punch mass {:.3e} kg\n  relative density: start of hold {:.4} (inner {:.4}), end of hold {:.4} (inner {:.4}), final {:.4}\n  shrinkage {:.4}, neck a/r {:.4}, largest density drop in the hold {:.2e}\n  quasi-static: kinetic/elastic ≤ {:.3e}, unbalanced force ratio ≤ {:.3e}, pressure error in the hold ≤ {:.3e}\n  outputs: {}\n",
+        if s.title.is_empty() { "dem sinter" } else { &s.title },
+        s.particles,
+        s.threads,
+        s.d0b_m2_s,
+        s.q_j_mol / 1e3,
+        s.wall_s,
+        w.settle_s,
+        w.press_s,
+        w.heating_s,
+        w.hold_s,
+        w.cooling_s,
+        s.press_steps,
+        s.press_dt_s,
+        s.press_mass_scale,
+        s.green_density,
+        s.green_density_inner,
+        s.sinter_steps,
+        s.sinter_dt_s,
+        s.sinter_mass_scale,
+        s.stiffness_estimate_n_m,
+        s.punch_mass_kg,
+        s.relative_density_hold_start,
+        s.relative_density_inner_hold_start,
+        s.relative_density_end_of_hold,
+        s.relative_density_inner_end_of_hold,
+        s.relative_density_final,
+        s.shrinkage_final,
+        s.neck_radius_over_r_final,
+        s.hold_max_density_drop,
+        s.max_kinetic_to_elastic_energy,
+        s.max_unbalanced_force_ratio,
+        s.max_pressure_error_hold,
+        s.out_dir.display()
+    )
+}
+
+fn sinter_setup(config: &std::path::Path, seed: Option<u64>) -> Result<sinter::SinterSetup> {
+    let mut cfg: sinter::SinterConfig = sinterscale_core::config::load_toml(config)?;
+    if let Some(s) = seed {
+        cfg.particles.seed = s;
+    }
+    Ok(sinter::setup(cfg, config)?)
 }
 
 pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
@@ -107,6 +241,141 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
             );
             ctx.report(&text, &serde_json::to_value(&s)?);
         }
+        Cmd::Sinter { config, out, threads, d0b, seed } => {
+            let mut setup = sinter_setup(&config, seed)?;
+            if let Some(o) = out {
+                setup.press.out_dir = o;
+            }
+            if let Some(d) = d0b {
+                anyhow::ensure!(d > 0.0 && d.is_finite(), "--d0b {d}: expected a positive number");
+                setup.law.params.material.gb_diffusion.d0_m2_s = d;
+            }
+            let pool = pool(threads.or(setup.press.threads))?;
+            let runs = setup.runs();
+            let mut summaries = Vec::new();
+            let mut text = String::new();
+            for r in &runs {
+                ctx.progress(&format!(
+                    "dem sinter: {} particles, {} threads, cycle {:.0} s, into {}",
+                    r.press.packing.len(),
+                    pool.current_num_threads(),
+                    r.duration,
+                    r.press.out_dir.display()
+                ));
+                let s = pool.install(|| sinter::run(r, &mut |m: &str| ctx.progress(m)))?;
+                text.push_str(&sinter_text(&s));
+                summaries.push(s);
+            }
+            if summaries.len() == 1 {
+                ctx.report(&text, &serde_json::to_value(&summaries[0])?);
+            } else {
+                let sweep = serde_json::json!({ "pressures_pa": setup.sweep, "runs": summaries });
+                sinterscale_core::io::write_json(&setup.press.out_dir.join("sweep.json"), &sweep)?;
+                ctx.report(&text, &sweep);
+            }
+        }
+        Cmd::Calibrate { config, measured, out, d0_start, d0_min, d0_max, tol, die_diameter, powder_mass, final_height, seed, threads } => {
+            let mut setup = sinter_setup(&config, seed)?;
+            let out = out.unwrap_or_else(|| PathBuf::from(format!("{}-calibration", setup.press.out_dir.display())));
+            setup.press.out_dir = out.join("press");
+            anyhow::ensure!(setup.sweep.is_empty(), "{}: calibrate takes a single run (no sinter.pressures_pa sweep)", config.display());
+            let card = sinterscale_core::material::MaterialCard::load(&toml_card(&config)?)?;
+            let curve = read_curve(&measured, die_diameter, powder_mass, final_height, card.properties.theoretical_density.si)?;
+            let pool = pool(threads.or(setup.press.threads))?;
+            let t0 = std::time::Instant::now();
+            let pressed = pool.install(|| sinter::press_stage(&setup, &mut |m: &str| ctx.progress(m)))?;
+            let mut runs = 0usize;
+            let mut last: Option<(f64, calibrate::Curve)> = None;
+            let result = calibrate::calibrate_d0(std::slice::from_ref(&curve), d0_start, (d0_min, d0_max), tol, |d0| {
+                let mut s = setup.clone();
+                s.law.params.material.gb_diffusion.d0_m2_s = d0;
+                s.press.out_dir = out.join(format!("run-{runs:02}"));
+                runs += 1;
+                let p = pressed.duplicate(s.law.clone());
+                let sum = pool.install(|| sinter::sinter_stage(&s, p, &mut |_m: &str| {})).map_err(|e| e.to_string())?;
+                ctx.progress(&format!("calibrate: run {runs}, D0b = {d0:.5e} m²/s, final ρ {:.4}", sum.relative_density_final));
+                last = Some((d0, sum.curve.clone()));
+                Ok(vec![sum.curve])
+            })
+            .map_err(|m| anyhow::anyhow!("{}: calibration failed: {m}", measured.display()))?;
+            // the simulated curve at the optimum (the last run is at the optimum)
+            let sim = last.map(|l| l.1).unwrap_or_default();
+            let mut fig =
+                sinterscale_core::plot::Figure::new("calibration of D0b", "time from the start of heating [min]", "relative density");
+            fig.add(sinterscale_core::plot::Series::new(
+                "measured",
+                curve.time_s.iter().zip(&curve.relative_density).map(|(t, y)| (t / 60.0, *y)).collect(),
+                sinterscale_core::plot::Style::Points,
+            ));
+            fig.add(sinterscale_core::plot::Series::new(
+                format!("DEM, D0b = {:.4e} m²/s", result.d0_m2_s),
+                sim.time_s.iter().zip(&sim.relative_density).map(|(t, y)| (t / 60.0, *y)).collect(),
+                sinterscale_core::plot::Style::Line,
+            ));
+            let (png, svg) = fig.save(&out.join("calibration"))?;
+            let json = serde_json::json!({
+                "d0b_m2_s": result.d0_m2_s,
+                "d0b_ci95_m2_s": [result.d0_ci95_m2_s.0, result.d0_ci95_m2_s.1],
+                "ln_d0b_standard_error": result.ln_d0_se,
+                "q_j_mol": setup.law.params.material.gb_diffusion.q_j_mol,
+                "rms_residual": result.rms_residual,
+                "points": result.points,
+                "dem_runs": result.runs,
+                "wall_s": t0.elapsed().as_secs_f64(),
+                "history_ln_d0_ssr": result.history,
+                "measured": measured,
+                "plot": [png, svg],
+                "out_dir": out,
+            });
+            sinterscale_core::io::write_json(&out.join("calibration.json"), &json)?;
+            let text = format!(
+                "calibration of D0b against {}\n  D0b = {:.5e} m²/s, 95 % interval [{:.5e}, {:.5e}] m²/s\n  rms residual {:.3e} over {} points, {} DEM runs, wall {:.1} s\n  outputs: {}\n",
+                measured.display(),
+                result.d0_m2_s,
+                result.d0_ci95_m2_s.0,
+                result.d0_ci95_m2_s.1,
+                result.rms_residual,
+                result.points,
+                result.runs,
+                t0.elapsed().as_secs_f64(),
+                out.display()
+            );
+            ctx.report(&text, &json);
+        }
     }
     Ok(())
+}
+
+/// The material card named in a config (for the theoretical density of a hot-press log).
+fn toml_card(config: &std::path::Path) -> Result<String> {
+    let cfg: sinter::SinterConfig = sinterscale_core::config::load_toml(config)?;
+    Ok(cfg.material.card)
+}
+
+/// A measured curve: `time_s,relative_density`, or a hot-press log
+/// `time_s,temperature_k,punch_displacement_m,force_n` (converted to relative density).
+fn read_curve(
+    path: &std::path::Path,
+    die_diameter: Option<f64>,
+    powder_mass: Option<f64>,
+    final_height: Option<f64>,
+    theoretical_density: f64,
+) -> Result<calibrate::Curve> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let header = text.lines().find(|l| !l.trim_start().starts_with('#') && !l.trim().is_empty()).unwrap_or("");
+    if header.contains("relative_density") {
+        let t = sinterscale_core::io::Table::parse_csv(&text, path, &["time_s", "relative_density"], &[])?;
+        return Ok(calibrate::Curve { time_s: t.column("time_s").unwrap(), relative_density: t.column("relative_density").unwrap() });
+    }
+    let t = sinterscale_core::io::Table::parse_csv(&text, path, &["time_s", "temperature_k", "punch_displacement_m", "force_n"], &[])?;
+    let need = |v: Option<f64>, flag: &str| -> Result<f64> {
+        let v = v.ok_or_else(|| anyhow::anyhow!("{}: a hot-press log needs {flag}", path.display()))?;
+        anyhow::ensure!(v > 0.0 && v.is_finite(), "{flag} {v}: expected a positive number");
+        Ok(v)
+    };
+    let (d, m, h) = (need(die_diameter, "--die-diameter")?, need(powder_mass, "--powder-mass")?, need(final_height, "--final-height")?);
+    let s = t.column("punch_displacement_m").unwrap();
+    let time = t.column("time_s").unwrap();
+    anyhow::ensure!(time.len() >= 2, "{}: needs at least 2 rows", path.display());
+    Ok(calibrate::hot_press_to_density(&time, &s, d, m, theoretical_density, h, *s.last().unwrap()))
 }
