@@ -429,6 +429,12 @@ pub struct RunResult {
     /// Grain-B minus grain-A in-plane displacement over the production (sliding), Å.
     pub grain_sliding_a: Option<[f64; 2]>,
     pub vacancy_fraction: Option<f64>,
+    /// Mean box lengths over the second half of the NPT equilibration (Å) and the number of
+    /// samples (every 10 steps; samples before a restart are not kept).
+    #[serde(default)]
+    pub npt_mean_box_a: Option<[f64; 3]>,
+    #[serde(default)]
+    pub npt_box_samples: usize,
     pub series: Vec<Series>,
     pub msd_csv: PathBuf,
     pub wall_s: f64,
@@ -504,6 +510,10 @@ pub struct StudySummary {
     pub surfaces: Vec<crate::elastic::Surface>,
     /// Ψ from 2 γ_s cos(Ψ/2) = γ_gb with the mean γ_s and the mean γ_gb, degrees.
     pub dihedral_angle_deg: Option<f64>,
+    /// Bulk: (T [K], a [Å], Ω = a³/2 [Å³]) from the NPT mean box.
+    pub lattice_vs_t: Vec<[f64; 3]>,
+    /// Tangent α = (1/a) da/dT over the bulk temperatures (1/K), when ≥ 2 temperatures.
+    pub alpha_per_k: Option<f64>,
 }
 
 fn resolve(base: &Path, p: &Path, sub: &str) -> PathBuf {
@@ -605,6 +615,8 @@ pub fn run_study(cfg: &StudyConfig, file: &Path, progress: &mut dyn FnMut(&str))
                         let mut r2 = one_run(cfg, name, &kind, t, &sys0, gb.as_ref(), &eam, &dir, &out, progress)?;
                         r2.wall_s = r.wall_s;
                         r2.mean_temperature_k = r.mean_temperature_k;
+                        r2.npt_mean_box_a = r.npt_mean_box_a;
+                        r2.npt_box_samples = r.npt_box_samples;
                         write_json(&done, &r2)?;
                         runs.push(r2);
                     }
@@ -783,9 +795,19 @@ fn one_run(
     let nvt = Ensemble::Nvt { t_k: t, tdamp_ps: m.tdamp_ps };
     let nck = m.checkpoints as u64;
     // Equilibration.
+    let mut box_sum = [0.0f64; 3];
+    let mut box_n = 0usize;
     while md.step < eq_steps {
         let chunk = eq_steps.div_ceil(nck).min(eq_steps - md.step);
-        md.run(&npt, dt, chunk, 0, |_| Ok(()))?;
+        md.run(&npt, dt, chunk, 0, |m| {
+            if 2 * m.step > eq_steps && m.step.is_multiple_of(10) {
+                for d in 0..3 {
+                    box_sum[d] += m.sys.bx.len[d];
+                }
+                box_n += 1;
+            }
+            Ok(())
+        })?;
         write_checkpoint(&ck, &md)?;
         let th = md.thermo(&npt);
         progress(&format!(
@@ -851,6 +873,8 @@ fn one_run(
     let mut r = analyse(cfg, name, kind, t, &md, gb, &frames, n, out, progress)?;
     r.mean_temperature_k = mean_t;
     r.wall_s = start.elapsed().as_secs_f64();
+    r.npt_box_samples = box_n;
+    r.npt_mean_box_a = (box_n > 0).then(|| box_sum.map(|b| b / box_n as f64));
     Ok(r)
 }
 
@@ -1072,6 +1096,8 @@ fn analyse(
         mean_temperature_k: f64::NAN,
         grain_sliding_a: sliding,
         vacancy_fraction,
+        npt_mean_box_a: None,
+        npt_box_samples: 0,
         series,
         msd_csv: csv,
         wall_s: 0.0,
@@ -1290,6 +1316,28 @@ fn finish(
             f.system, f.species, f.region, f.d0_m2_s, f.d0_se_m2_s, f.q_kj_mol, f.q_se_kj_mol, f.points
         ));
     }
+    let lattice_vs_t: Vec<[f64; 3]> = runs
+        .iter()
+        .filter(|r| r.system.trim().eq_ignore_ascii_case("bulk"))
+        .filter_map(|r| r.npt_mean_box_a.map(|b| (r.t_k, b)))
+        .map(|(t, b)| {
+            let a = (b[0] / cfg.bulk.cells[0] as f64 * b[1] / cfg.bulk.cells[1] as f64 * b[2] / cfg.bulk.cells[2] as f64).cbrt();
+            [t, a, crate::properties::atomic_volume_b2(a)]
+        })
+        .collect();
+    let alpha = if lattice_vs_t.len() >= 2 {
+        let (ts, as_): (Vec<f64>, Vec<f64>) = lattice_vs_t.iter().map(|r| (r[0], r[1])).unzip();
+        let tm = ts.iter().sum::<f64>() / ts.len() as f64;
+        crate::properties::thermal_expansion(&ts, &as_, tm).ok().map(|x| x.0)
+    } else {
+        None
+    };
+    for r in &lattice_vs_t {
+        progress(&format!("bulk NPT {} K: a = {:.5} Å, Ω = {:.4} Å³", r[0], r[1], r[2]));
+    }
+    if let Some(al) = alpha {
+        progress(&format!("bulk: α = {:.2e} 1/K (tangent over the study's temperatures; not written to the card)", al));
+    }
     let summary = StudySummary {
         config: file.to_path_buf(),
         output: out.to_path_buf(),
@@ -1305,6 +1353,8 @@ fn finish(
         elastic: statics.as_ref().map(|s| s.0.clone()),
         surfaces: statics.map(|s| s.1).unwrap_or_default(),
         dihedral_angle_deg: dihedral,
+        lattice_vs_t,
+        alpha_per_k: alpha,
     };
     write_json(&out.join("summary.json"), &summary)?;
     Ok(summary)
