@@ -102,6 +102,8 @@ pub struct SinterSection {
     pub dt_s: Option<f64>,
     pub stability_fraction: Option<f64>,
     pub mass_scale: Option<f64>,
+    /// Step multiple below T_start (default 10; 1 turns it off).
+    pub cold_step_multiple: Option<u64>,
     /// Mass of the force-controlled punch during the cycle (default: the scaled mass of the
     /// spheres it touches, at least k_punch (dt/stability_fraction)²).
     pub punch_mass_kg: Option<f64>,
@@ -136,6 +138,9 @@ pub struct SinterSetup {
     pub dt: f64,
     pub stability_fraction: f64,
     pub mass_scale: Option<f64>,
+    /// Below T_start (before the schedule first reaches it) the cycle steps by this multiple of
+    /// dt, masses × its square (same stability, cold contacts only).
+    pub cold_multiple: u64,
     pub punch_mass: Option<f64>,
     pub gravity: f64,
     pub settle_gravity: Option<f64>,
@@ -294,6 +299,10 @@ pub fn setup(cfg: SinterConfig, path: &Path) -> Result<SinterSetup, InputError> 
             Some((1.0, true)),
         )?,
         mass_scale: s.mass_scale.map(|m| c.range("sinter.mass_scale", m, Some((1.0, true)), None)).transpose()?,
+        cold_multiple: match s.cold_step_multiple.unwrap_or(10) {
+            0 => return Err(c.range("sinter.cold_step_multiple", 0.0, Some((1.0, true)), None).unwrap_err()),
+            m => m,
+        },
         punch_mass: s.punch_mass_kg.map(|v| c.positive("sinter.punch_mass_kg", v)).transpose()?,
         gravity: c.non_negative("sinter.gravity_m_s2", s.gravity_m_s2.unwrap_or(9.81))?,
         settle_gravity: s.settle_gravity_m_s2.map(|g| c.non_negative("sinter.settle_gravity_m_s2", g)).transpose()?,
@@ -471,7 +480,7 @@ pub fn measure_row(s: &SinterSetup, w: &World<SinteringLaw>, stage: u8, time_s: 
     let affine = w.affine_strain_rate(|x| x.x * x.x + x.y * x.y < rc * rc && x.z > zb + inner.margin && x.z < zb + h - inner.margin);
     let interval = match prev {
         Some((t, hp)) if time_s > t => (h / hp).ln() / (time_s - t),
-        _ => f64::NAN,
+        _ => 0.0,
     };
     SinterRow {
         stage,
@@ -725,7 +734,11 @@ pub fn sinter_stage(s: &SinterSetup, pressed: Pressed, progress: &mut dyn FnMut(
     let ckpt = dir.join("checkpoint.bin");
     write_frame(&mut series, &w)?;
     // --- the sintering stage: mass scaling, servo on the heating clock ---
-    let k_est = 2.0 * max_normal_stiffness(&w);
+    // the stiffest springs: twice the largest normal one of the pressed compact, or the shear
+    // spring 8 G* a of a full neck (a = r sin(Ψ/2)) between mean spheres
+    let r_mean0 = w.particles.radius.iter().sum::<f64>() / n as f64;
+    let k_shear = 8.0 * w.law.cold.pair(0, 0).g_star * w.law.params.neck_limit(r_mean0);
+    let k_est = (2.0 * max_normal_stiffness(&w)).max(k_shear);
     let m_min = (0..n).map(|i| w.particles.mass[i]).fold(f64::INFINITY, f64::min) / w.params.mass_scale;
     let auto = (s.dt / s.stability_fraction).powi(2) * k_est / m_min;
     let factor = s.mass_scale.unwrap_or(auto.max(1.0));
@@ -787,6 +800,9 @@ pub fn sinter_stage(s: &SinterSetup, pressed: Pressed, progress: &mut dyn FnMut(
     let mut last_hold_rho: Option<f64> = None;
     let mut last_print = Instant::now();
     let mut done = 0u64;
+    // the first time the schedule reaches T_start
+    let t_cross = first_time_at(&s.temperature, s.law.params.t_start).unwrap_or(f64::INFINITY);
+    let mut cold_mode = false;
     while done < nsteps {
         let t = done as f64 * s.dt;
         let next_out = |every: u64| if every == u64::MAX { u64::MAX } else { every - done % every };
@@ -796,6 +812,26 @@ pub fn sinter_stage(s: &SinterSetup, pressed: Pressed, progress: &mut dyn FnMut(
         }
         if done < hold_end_step {
             k = k.min(hold_end_step - done);
+        }
+        // before any contact can sinter: steps of m dt with masses × m² (cold Hertz only)
+        let m = s.cold_multiple;
+        let cold = m > 1 && done.is_multiple_of(m) && (done + m * s.update_every) as f64 * s.dt <= t_cross;
+        if cold {
+            k = (m * s.update_every).min(k - k % m);
+        }
+        let cold = cold && k > 0;
+        if k == 0 {
+            k = 1;
+        }
+        if cold != cold_mode {
+            let q = if cold { (m * m) as f64 } else { 1.0 / (m * m) as f64 };
+            w.particles.scale_mass(q);
+            w.params.mass_scale *= q;
+            w.params.dt = if cold { m as f64 * s.dt } else { s.dt };
+            if let Some(PunchControl::Force { mass, .. }) = w.die.punch.as_mut().map(|p| &mut p.control) {
+                *mass *= q;
+            }
+            cold_mode = cold;
         }
         // temperature at the middle of the chunk, its rate, and the radii for it
         let tm = t + 0.5 * k as f64 * s.dt;
@@ -824,7 +860,7 @@ pub fn sinter_stage(s: &SinterSetup, pressed: Pressed, progress: &mut dyn FnMut(
         }
         let stage = s.stage(t + 0.5 * k as f64 * s.dt);
         let t0 = Instant::now();
-        w.run(k);
+        w.run(if cold { k / m } else { k });
         let el = t0.elapsed().as_secs_f64();
         match stage {
             1 => stage_wall.heating_s += el,
@@ -935,6 +971,21 @@ pub fn sinter_stage(s: &SinterSetup, pressed: Pressed, progress: &mut dyn FnMut(
     };
     write_json(&dir.join("summary.json"), &summary)?;
     Ok(summary)
+}
+
+/// The first time a piecewise-linear schedule reaches `y` (None if never).
+pub fn first_time_at(sc: &Schedule, y: f64) -> Option<f64> {
+    let p = &sc.points;
+    if p[0].1 >= y {
+        return Some(p[0].0.min(0.0));
+    }
+    for k in 1..p.len() {
+        let ((t0, y0), (t1, y1)) = (p[k - 1], p[k]);
+        if y1 >= y {
+            return Some(if y1 > y0 { t0 + (y - y0) / (y1 - y0) * (t1 - t0) } else { t1 });
+        }
+    }
+    None
 }
 
 fn shift_schedule(c: &mut PunchControl, t0: f64) {

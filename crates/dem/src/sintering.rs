@@ -14,7 +14,10 @@
 //! u_s += v_s Δt, with k_n = 2E* sqrt(R*(u − u_s)) (floored), and damping F_d = c_n (v − v_s),
 //! c_n = 2 γ_d sqrt(m* k_n). The approach rate v is the kinematic closing speed of the centres:
 //! the radius growth of thermal expansion, α (r_i + r_j) dT/dt, is not part of it, so expansion
-//! alone makes no force. Tangential: F_t = −η_t π a² R*²/(2 D_eff) v_t. Once the neck reaches
+//! alone makes no force. Tangential: F_t = −η_t π a² R*²/(2 D_eff) v_t in the slow limit, as a
+//! Maxwell element with the Mindlin spring k_t = 8 G* a in series (trapezoidal, unconditionally
+//! stable; at low T, where η_t ∝ 1/D_eff is huge, the neck is elastic in shear instead of an
+//! explicit dashpot no step could resolve). Once the neck reaches
 //! a ≥ r sin(Ψ/2) it stops growing: F_s = 0 and the branch is elastic about u_s.
 //!
 //! When a cold contact turns into a sintering one, F_e starts from the Hertz force it carried and
@@ -23,9 +26,7 @@
 //! Choices: particle–wall contacts stay cold (the die and punch do not sinter to the powder).
 //! T_start = 1073 K by default (about 0.6 of NiAl's melting point 1911 K; below it the
 //! diffusivity of the card, D_gb(1073 K) ≈ 4e-15 m²/s, densifies nothing within a cycle).
-//! The tangential dashpot is explicit in the particle update, so its coefficient is capped at
-//! [`TANGENTIAL_CAP`] m*/Δt (without the cap the explicit update is unstable at low T, where
-//! η_t ∝ 1/D_eff is huge); the cap only acts where the tangential motion is frozen anyway.
+//! The tangential force of a sintering contact is stored in `cold.xi` (the Hertz spring is unused then).
 
 use crate::contacts::PairOut;
 use crate::law::{
@@ -33,10 +34,6 @@ use crate::law::{
 };
 use sinterscale_core::arrhenius::Arrhenius;
 use sinterscale_core::constants::K_B_J_PER_K;
-
-/// Cap of the tangential dashpot, × m*/Δt: a sphere has up to ~12 contacts and a tangential
-/// force also spins it (effective mass m/3.5), so 1/(12 × 3.5) keeps the explicit update stable.
-pub const TANGENTIAL_CAP: f64 = 0.02;
 
 /// Sintering constants of one material (SI).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -194,12 +191,20 @@ impl ContactLaw for SinteringLaw {
         let f_s = if grown { 0.0 } else { p.driving_force(r, a) };
         let c_n = 2.0 * p.damping_ratio * (g.m_eff * k_n).sqrt();
         let f_d = c_n * (v - v_s);
+        // tangential: a Maxwell element too, spring k_t = 8 G* a (Mindlin) in series with the
+        // dashpot η_t π a² R*²/(2 D_eff), trapezoidal like the normal branch; F_t (the force on
+        // i, opposing the sliding) is kept in the state's `cold.xi` and turned into the current
+        // tangent plane every step
         let vt = g.v_rel - v * n;
-        let mut eta_tan = p.eta_t * std::f64::consts::PI * a * a * g.r_eff * g.r_eff / (2.0 * d_eff);
+        let eta_tan = p.eta_t * std::f64::consts::PI * a * a * g.r_eff * g.r_eff / (2.0 * d_eff);
+        let k_t = 8.0 * self.cold.pair(g.mat_i, g.mat_j).g_star * a;
+        let ft_old = s.cold.xi - s.cold.xi.dot(n) * n;
+        let ct = dt / (2.0 * eta_tan);
+        let ft = (ft_old * (1.0 / k_t - ct) - vt * dt) / (1.0 / k_t + ct);
         if dt > 0.0 {
-            eta_tan = eta_tan.min(TANGENTIAL_CAP * g.m_eff / dt);
+            s.cold.xi = ft;
         }
-        ContactForce { normal: f_e - f_s + f_d, tangential: -eta_tan * vt }
+        ContactForce { normal: f_e - f_s + f_d, tangential: ft }
     }
 
     fn elastic_energy(&self, g: &ContactGeometry, s: &SinterState) -> f64 {

@@ -1,0 +1,286 @@
+//! The sintering contact through the engine (two spheres in a World), the hot-pressing process
+//! (mass-scaling check, config errors, a tiny end-to-end run) and a tiny calibration.
+
+use glam::DVec3;
+use sinterscale_core::arrhenius::Arrhenius;
+use sinterscale_dem::law::{DampingModel, ElasticMaterial};
+use sinterscale_dem::sinter;
+use sinterscale_dem::sintering::{neck_growth_ode, SinterMaterial, SinterParams, SinteringLaw};
+use sinterscale_dem::{Die, HertzMindlin, Particles, World, WorldParams};
+use std::path::PathBuf;
+
+const R: f64 = 4e-6;
+const RHO: f64 = 5910.0;
+const T_K: f64 = 1673.0;
+
+fn law() -> SinteringLaw {
+    let m = ElasticMaterial { youngs_modulus: 188e9, poisson_ratio: 0.31, density: RHO };
+    let p = SinterParams::new(SinterMaterial {
+        gb_diffusion: Arrhenius::from_kj_mol(9e-5, 213.0),
+        gb_width: 0.5e-9,
+        atomic_volume: 1.1357e-29,
+        surface_energy: 2.0,
+        dihedral_angle: 150f64.to_radians(),
+    });
+    SinteringLaw::new(HertzMindlin::single(m, 0.3, 0.5, DampingModel::Liggghts), p)
+}
+
+/// Overlap of a Hertz contact carrying force f: f = 4/3 E* sqrt(R*) u^{3/2}.
+fn hertz_overlap(law: &SinteringLaw, f: f64, r_eff: f64) -> f64 {
+    let e = law.cold.pair(0, 0).e_star;
+    (3.0 * f / (4.0 * e * r_eff.sqrt())).powf(2.0 / 3.0)
+}
+
+/// Runs a pair in a World and compares its approach u(t) − u0 with the ODE
+/// du/dt = (F_ext + F_s)/η_n integrated independently (RK4, to 1e-6).
+fn pair_through_engine(f_ext: f64) {
+    let law = law();
+    let p = law.params;
+    let r_eff = R / 2.0;
+    let fs0 = p.driving_force(R, 0.0);
+    // start at the overlap whose Hertz force balances F_ext + F_s: the law starts its Maxwell
+    // branch from that force, so the pair is in equilibrium and only flows
+    let u0 = hertz_overlap(&law, f_ext + fs0, r_eff);
+    let m_true = RHO * 4.0 / 3.0 * std::f64::consts::PI * R.powi(3);
+    let mut parts = Particles::new();
+    let (z1, g) = if f_ext == 0.0 {
+        // free pair, far from every wall
+        (100e-6, 0.0)
+    } else {
+        // the lower sphere rests on the plate; gravity on the upper one is the external force
+        let g = f_ext / m_true;
+        let uw = {
+            let e = law.cold.pair(0, 0).e_star;
+            (3.0 * 2.0 * f_ext / (4.0 * e * R.sqrt())).powf(2.0 / 3.0)
+        };
+        (R - uw, g)
+    };
+    let horizontal = f_ext == 0.0;
+    let d = 2.0 * R - u0;
+    if horizontal {
+        parts.push(DVec3::new(-0.5 * d, 0.0, z1), R, RHO, 0);
+        parts.push(DVec3::new(0.5 * d, 0.0, z1), R, RHO, 0);
+    } else {
+        parts.push(DVec3::new(0.0, 0.0, z1), R, RHO, 0);
+        parts.push(DVec3::new(0.0, 0.0, z1 + d), R, RHO, 0);
+    }
+    let params = WorldParams { dt: 2e-5, gravity: DVec3::new(0.0, 0.0, -g), skin: 0.5e-6, mass_scale: 1e9 };
+    let mut w = World::new(parts, Die::new(1e-3), law.clone(), params);
+    w.temperature = T_K;
+    let times = [0.1, 0.3, 1.0, 3.0, 10.0];
+    let ode = neck_growth_ode(&p, r_eff, T_K, f_ext, u0, &times, 1e-4);
+    let mut t_done = 0.0;
+    for (k, &t) in times.iter().enumerate() {
+        let n = ((t - t_done) / w.params.dt).round() as u64;
+        w.run(n);
+        t_done += n as f64 * w.params.dt;
+        let u = 2.0 * R - (w.particles.pos[1] - w.particles.pos[0]).length();
+        let (dem, exact) = (u - u0, ode[k] - u0);
+        println!("F_ext = {f_ext:e} N, t = {t} s: DEM Δu = {dem:.6e} m, ODE {exact:.6e} m, ratio {:.5}", dem / exact);
+        assert!((dem / exact - 1.0).abs() < 0.02, "F_ext = {f_ext}, t = {t}: DEM Δu = {dem:e}, ODE {exact:e}");
+    }
+    // momentum bookkeeping of the free pair: no external force, so the centre of mass stays
+    if f_ext == 0.0 {
+        let c = 0.5 * (w.particles.pos[0] + w.particles.pos[1]);
+        assert!((c - DVec3::new(0.0, 0.0, z1)).length() < 1e-12 * R, "centre of mass moved to {c:?}");
+        let pm = w.particles.vel[0] * w.particles.mass[0] + w.particles.vel[1] * w.particles.mass[1];
+        assert!(pm.length() < 1e-9 * w.particles.mass[0] * 1e-6, "momentum {pm:?}");
+    }
+}
+
+/// MODEL.md §2.4: two free equal spheres in the engine follow du/dt = F_s(a)/η_n(a) within 2 %
+/// over two decades of time (measured: see the printed ratios).
+#[test]
+fn two_free_spheres_in_the_engine_follow_the_neck_growth_ode() {
+    pair_through_engine(0.0);
+}
+
+/// A pressure-assisted pair (gravity on the upper sphere, the lower one on the plate, whose cold
+/// contact stays elastic): du/dt = (F_ext + F_s)/η_n.
+#[test]
+fn pressure_assisted_pair_in_the_engine_follows_the_ode() {
+    pair_through_engine(2e-3);
+}
+
+fn tiny_config(dir: &std::path::Path, extra: &str) -> PathBuf {
+    let text = format!(
+        r#"format_version = 1
+title = "tiny hot press"
+[die]
+radius_m = 25e-6
+[particles]
+count = 150
+seed = 5
+insertion_solid_fraction = 0.3
+distribution = {{ kind = "normal", mean_m = 4e-6, std_m = 0.4e-6 }}
+[time]
+mass_scale = 100.0
+gravity_m_s2 = 1e6
+skin_m = 1.6e-6
+[settle]
+steps = 4000
+[press]
+pressure_pa = 30e6
+steps = 4000
+[output]
+dir = "{out}"
+csv_every = 1000
+[sinter]
+initial_temperature_k = 1000.0
+heating_rate_k_min = 20.0
+hold_temperature_k = 1673.0
+hold_min = 10.0
+settle_gravity_m_s2 = 1e8
+{extra}
+"#,
+        out = dir.join("out").display()
+    );
+    let path = dir.join("sinter.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sinterscale-sinter-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// MODEL.md §2.5: halving the automatic mass-scaling factor changes the density curve by less
+/// than 0.5 % (the same pressed compact, the same cycle).
+#[test]
+fn halving_the_mass_scale_changes_the_density_curve_by_less_than_half_a_percent() {
+    let d = tmp("halving");
+    let s = sinter::load(&tiny_config(&d, "")).unwrap();
+    let pressed = sinter::press_stage(&s, &mut |_| {}).unwrap();
+    let a = sinter::sinter_stage(&s, pressed.duplicate(s.law.clone()), &mut |_| {}).unwrap();
+    let mut s2 = s.clone();
+    s2.mass_scale = Some(0.5 * a.sinter_mass_scale);
+    s2.press.out_dir = d.join("out-half");
+    let b = sinter::sinter_stage(&s2, pressed, &mut |_| {}).unwrap();
+    let rise = a.relative_density_final - a.curve.relative_density[0];
+    assert!(rise > 0.02, "the tiny specimen must densify: {rise}");
+    let worst = a.curve.relative_density.iter().zip(&b.curve.relative_density).map(|(x, y)| (x / y - 1.0).abs()).fold(0.0, f64::max);
+    println!(
+        "mass scale {:.3e} vs {:.3e}: ρ {:.5} → {:.5} vs {:.5}, worst relative difference {worst:.2e}; max KE/elastic {:.3e}, unbalanced {:.3e}",
+        a.sinter_mass_scale,
+        0.5 * a.sinter_mass_scale,
+        a.curve.relative_density[0],
+        a.relative_density_final,
+        b.relative_density_final,
+        a.max_kinetic_to_elastic_energy,
+        a.max_unbalanced_force_ratio
+    );
+    let (k, _) = a
+        .curve
+        .relative_density
+        .iter()
+        .zip(&b.curve.relative_density)
+        .enumerate()
+        .map(|(k, (x, y))| (k, (x / y - 1.0).abs()))
+        .fold((0, 0.0), |m, v| if v.1 > m.1 { v } else { m });
+    println!("worst at t = {} s: {} vs {}", a.curve.time_s[k], a.curve.relative_density[k], b.curve.relative_density[k]);
+    assert!(worst < 0.005, "worst relative density difference {worst}");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A tiny end-to-end run writes every output and densifies monotonically in the hold.
+#[test]
+fn tiny_end_to_end_run_writes_outputs_and_densifies() {
+    let d = tmp("e2e");
+    let s = sinter::load(&tiny_config(&d, "")).unwrap();
+    let th = (1673.0 - 1000.0) / 20.0 * 60.0;
+    assert!((s.hold.0 - th).abs() < 1e-9 && (s.hold.1 - th - 600.0).abs() < 1e-9, "{:?}", s.hold);
+    let r = sinter::run(&s, &mut |_| {}).unwrap();
+    for f in [&r.csv, &r.press_csv, &r.pvd, &r.checkpoint, &r.out_dir.join("summary.json")] {
+        assert!(f.exists(), "{} missing", f.display());
+    }
+    for p in &r.plots {
+        assert!(p.exists(), "{} missing", p.display());
+    }
+    let t = sinterscale_core::io::Table::read_csv(&r.csv, &sinter::COLUMNS, &[]).unwrap();
+    assert_eq!(t.column("time_s").unwrap().last().copied(), Some(th + 600.0));
+    assert_eq!(r.hold_max_density_drop, 0.0, "densifies monotonically in the hold");
+    assert!(r.relative_density_end_of_hold > r.relative_density_hold_start + 0.01, "{r:?}");
+    assert!(r.neck_radius_over_r_final > 0.1 && r.neck_radius_over_r_final < (75f64).to_radians().sin() + 1e-9, "{r:?}");
+    assert!(r.max_pressure_error_hold < 0.05, "punch pressure error {}", r.max_pressure_error_hold);
+    // σ_sint > 0 once the contacts sinter; tension-positive σ_zz ≈ −P
+    let ss = t.column("sigma_sint_pa").unwrap();
+    assert!(*ss.last().unwrap() > 0.0);
+    let szz = t.column("sigma_zz_pa").unwrap();
+    assert!((szz.last().unwrap() / -30e6 - 1.0).abs() < 0.1, "σ_zz {}", szz.last().unwrap());
+    assert_eq!(r.lost_contact_states, 0);
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn config_errors_name_file_and_key() {
+    let d = tmp("errors");
+    let check = |extra: &str, want: &[&str]| {
+        let p = tiny_config(&d, extra);
+        let e = sinter::load(&p).unwrap_err().to_string();
+        assert!(e.contains("sinter.toml"), "{e}");
+        for w in want {
+            assert!(e.contains(w), "`{extra}`: {e} should mention {w}");
+        }
+    };
+    check("hold_temperature_c = 5.0", &["unknown key", "hold_temperature_c"]);
+    check("t_start_k = -5.0", &["sinter.t_start_k"]);
+    check("dt_s = 0.0", &["sinter.dt_s"]);
+    check("pressure_pa = -1e6", &["sinter.pressure_pa"]);
+    check("temperature_schedule = [[0, 1000], [60, 1673]]", &["sinter.temperature_schedule"]);
+    check("pressures_pa = []", &["sinter.pressures_pa"]);
+    // a schedule that goes back in time, and one with a negative temperature
+    for bad in ["[[0, 1000], [60, 1200], [30, 1673]]", "[[0, 1000], [60, -3]]"] {
+        let p = tiny_config(&d, "");
+        let text = std::fs::read_to_string(&p).unwrap();
+        let text = text.replace(
+            "heating_rate_k_min = 20.0\nhold_temperature_k = 1673.0\nhold_min = 10.0\n",
+            &format!("temperature_schedule = {bad}\n"),
+        );
+        std::fs::write(&p, text).unwrap();
+        let e = sinter::load(&p).unwrap_err().to_string();
+        assert!(e.contains("sinter.temperature_schedule"), "{bad}: {e}");
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// Calibration with the DEM in the loop on the tiny specimen: a curve simulated at D0b = 9e-5
+/// m²/s (with 0.5 % noise) is fitted from 1.24e-5.
+#[test]
+#[ignore = "about 30 s: cargo test --release -p sinterscale-dem --test sinter -- --ignored --nocapture"]
+fn calibration_recovers_d0_on_a_tiny_specimen() {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let d = tmp("calib");
+    let s = sinter::load(&tiny_config(&d, "")).unwrap();
+    let pressed = sinter::press_stage(&s, &mut |_| {}).unwrap();
+    let sim = |d0: f64, k: usize| {
+        let mut q = s.clone();
+        q.law.params.material.gb_diffusion.d0_m2_s = d0;
+        q.press.out_dir = d.join(format!("run-{k}"));
+        sinter::sinter_stage(&q, pressed.duplicate(q.law.clone()), &mut |_| {}).map(|r| r.curve).map_err(|e| e.to_string())
+    };
+    let mut measured = sim(9e-5, 0).unwrap();
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(11);
+    let noise = Normal::new(0.0, 0.005).unwrap();
+    for y in measured.relative_density.iter_mut() {
+        *y *= 1.0 + noise.sample(&mut rng);
+    }
+    let mut k = 1;
+    let c = sinterscale_dem::calibrate::calibrate_d0(&[measured], 1.24e-5, (1e-6, 1e-3), 0.02, |d0| {
+        k += 1;
+        Ok(vec![sim(d0, k)?])
+    })
+    .unwrap();
+    println!(
+        "fitted D0b {:.4e}, 95 % [{:.4e}, {:.4e}], {} runs, rms {:.3e}",
+        c.d0_m2_s, c.d0_ci95_m2_s.0, c.d0_ci95_m2_s.1, c.runs, c.rms_residual
+    );
+    // 0.5 % noise on ~90 points of a curve whose sensitivity d ρ/d ln D0 is ~0.02–0.05: the
+    // standard error of ln D0 is a few %, so 10 % is ~3 σ
+    assert!((c.d0_m2_s / 9e-5 - 1.0).abs() < 0.1, "{c:?}");
+    assert!(c.d0_ci95_m2_s.0 < 9e-5 * 1.05 && c.d0_ci95_m2_s.1 > 9e-5 * 0.95, "{c:?}");
+    let _ = std::fs::remove_dir_all(&d);
+}
