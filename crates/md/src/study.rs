@@ -157,17 +157,24 @@ pub struct AnalysisConfig {
     /// atoms): how D_gb depends on the slab width.
     #[serde(default)]
     pub extra_slab_widths_nm: Vec<f64>,
-    /// Drift removal of the bicrystal: `grains` (per grain, from the interiors; the default),
+    /// Drift removal of the bicrystal: `own_grain` (the default: every atom to the drift of its
+    /// own grain, measured from the grain's interior), `grains` (boundary atoms to the mean),
     /// `global` (one centre of mass) or `none`.
     #[serde(default)]
     pub drift: DriftMode,
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "snake_case")]
 pub enum DriftMode {
-    #[default]
+    /// Per grain; boundary atoms referred to the mean of the two grains' drifts (leaves half
+    /// the relative sliding in the boundary atoms that ride on one grain: an upper bound).
     Grains,
+    /// Per grain; every atom, boundary atoms included, referred to the drift of the grain it
+    /// was built in (removes the sliding that boundary atoms riding on one grain carry). The
+    /// default: with sliding grains it is the one that leaves no rigid motion in the slab.
+    #[default]
+    OwnGrain,
     Global,
     None,
 }
@@ -962,6 +969,7 @@ fn analyse(
             }
             let drift = match a.drift {
                 DriftMode::Grains => Drift::Grains { grain_of_atom, source: interior },
+                DriftMode::OwnGrain => Drift::Grains { grain_of_atom: g.grain_of_id.iter().map(|&x| x as u32).collect(), source: interior },
                 DriftMode::Global => Drift::Global,
                 DriftMode::None => Drift::None,
             };
