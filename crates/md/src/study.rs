@@ -1180,7 +1180,8 @@ fn finish(
                 })
                 .collect();
             if sp == "all" && (reg == "gb" || reg == "bulk") {
-                plot_data.push((format!("{name} {reg} (this study)"), pts.clone()));
+                let label = if reg == "bulk" { "bulk, volume D (this study)".to_string() } else { format!("{name} D_gb (this study)") };
+                plot_data.push((label, pts.clone()));
             }
             let temps = pts.iter().map(|p| p.t_k).fold(Vec::<f64>::new(), |mut v, t| {
                 if !v.contains(&t) {
