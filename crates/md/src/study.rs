@@ -1245,9 +1245,10 @@ fn finish(
         }
         let runs_t: Vec<String> = runs.iter().filter(|r| r.system == f.system).map(|r| format!("{:.0}", r.t_k)).collect();
         let what = format!(
-            "{}, D_inst of the δ = {} nm slab, all atoms, {} K, {} ps each",
+            "{}, D_inst of the δ = {} nm slab, all atoms, drift {:?}, {} K, {} ps each",
             f.system,
             cfg.analysis.slab_width_nm,
+            cfg.analysis.drift,
             runs_t.join("/"),
             cfg.md.production_ps
         );
