@@ -46,6 +46,8 @@ enum Command {
     Dem(cmd::dem::Cmd),
     /// Macro scale: continuum viscous sintering of a material point along a loading path.
     Macro(cmd::macro_model::Args),
+    /// Micro → macro: viscous moduli out of DEM sintering runs at several pressures.
+    Moduli(cmd::moduli::Args),
 }
 
 fn main() {
@@ -58,6 +60,7 @@ fn main() {
         Command::Md(c) => cmd::md::run(c, &ctx),
         Command::Dem(c) => cmd::dem::run(c, &ctx),
         Command::Macro(a) => cmd::macro_model::run(a, &ctx),
+        Command::Moduli(a) => cmd::moduli::run(a, &ctx),
     };
     if let Err(e) = result {
         ctx.fail(&e);

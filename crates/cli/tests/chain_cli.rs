@@ -1,4 +1,5 @@
-//! The chain runner through the real binary: stage reuse, provenance, report, selection errors.
+//! The chain through the real binary: the `--quick` chain end to end (every stage, report,
+//! provenance, the calibrated D0b), stage reuse and `--from`, and input errors.
 
 use std::path::Path;
 use std::process::Command;
@@ -8,32 +9,58 @@ fn sinter(args: &[&str], dir: &Path) -> (bool, String, String) {
     (o.status.success(), String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned())
 }
 
+fn json(args: &[&str], dir: &Path) -> serde_json::Value {
+    let (ok, out, err) = sinter(args, dir);
+    assert!(ok, "sinter {args:?} failed: {err}");
+    serde_json::from_str(&out).unwrap_or_else(|e| panic!("not JSON ({e}): {out}"))
+}
+
+const STAGES: [&str; 6] = ["atomistic", "pressing", "sintering", "calibration", "moduli", "macro"];
+
 #[test]
-fn default_chain_writes_report_and_provenance_and_reuses_stages() {
+fn quick_chain_end_to_end_with_reuse() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let (ok, out, err) = sinter(&["run", "--out", "r", "--json"], d);
-    assert!(ok, "{err}");
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
-    assert_eq!(v["stages"][0]["name"], "atomistic");
-    assert_eq!(v["stages"][0]["status"], "ran");
+    let v = json(&["run", "--quick", "--out", "r", "--json"], d);
+    let stages = v["stages"].as_array().unwrap();
+    assert_eq!(stages.iter().map(|s| s["name"].as_str().unwrap()).collect::<Vec<_>>(), STAGES);
+    assert!(stages.iter().all(|s| s["status"] == "ran"));
+    // The calibration recovers the synthetic curve's D0b = 9e-5 m²/s, made on another packing,
+    // within 10 % (the seed-to-seed spread of the small specimen limits it).
+    let cal = &stages[3]["summary"];
+    let d0 = cal["d0b_m2_s"].as_f64().unwrap();
+    assert!((d0 / 9e-5 - 1.0).abs() < 0.10, "calibrated D0b {d0}");
+    assert!(cal["measured_label"].as_str().unwrap().contains("SYNTHETIC"));
+    let synthetic = std::fs::read_to_string(d.join("r/04-calibration/measured-synthetic.csv")).unwrap();
+    assert!(synthetic.starts_with("# SYNTHETIC"));
+    // Higher pressure densifies faster (the pressure study of the moduli stage).
+    let macro_rows = stages[5]["summary"]["pressures"].as_array().unwrap();
+    let finals: Vec<f64> = macro_rows.iter().map(|r| r["dem_final"].as_f64().unwrap()).collect();
+    assert!(finals.len() == 3 && finals[0] < finals[1] && finals[1] < finals[2], "{finals:?}");
+    // The continuum model with the table fitted to the 30 MPa run reproduces that run within 0.02.
+    assert!(macro_rows[2]["max_abs_difference"].as_f64().unwrap() < 0.02, "{}", macro_rows[2]);
+    // Report and provenance.
     let html = std::fs::read_to_string(d.join("r/report.html")).unwrap();
-    assert!(html.contains("data:image/png;base64,") && html.contains("[100-111]"), "self-contained report with Table 1");
+    for s in STAGES {
+        assert!(html.contains(&format!("Stage: {s}")), "report lacks stage {s}");
+    }
+    assert!(html.matches("data:image/png;base64,").count() >= 6, "figures embedded");
+    let md = std::fs::read_to_string(d.join("r/report.md")).unwrap();
+    assert!(md.contains("Parameters and their sources"));
     let prov: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("r/provenance.json")).unwrap()).unwrap();
     assert!(prov["code_version"].as_str().unwrap().starts_with(env!("CARGO_PKG_VERSION")));
-    assert!(prov["values"].as_array().unwrap().iter().any(|q| q["key"] == "gb_diffusion.d0" && q["source"] == "fit"));
-    // The same inputs again: the stage is reused.
-    let (ok, out, _) = sinter(&["run", "--out", "r", "--json"], d);
-    assert!(ok);
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
-    assert_eq!(v["stages"][0]["status"], "reused");
-    // A changed input reruns it.
-    std::fs::write(d.join("case.toml"), "[atomistic]\ntemperatures_k = [1500, 1600]\n").unwrap();
-    let (ok, out, err) = sinter(&["run", "case.toml", "--out", "r", "--json"], d);
-    assert!(ok, "{err}");
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
-    assert_eq!(v["stages"][0]["status"], "ran");
-    assert!(!d.join("r/01-atomistic.partial").exists(), "no partial stage left");
+    assert_eq!(prov["profile"], "quick");
+    assert_eq!(prov["stages"].as_array().unwrap().len(), 6);
+    let values = prov["values"].as_array().unwrap();
+    assert!(values.iter().any(|q| q["key"] == "D0b calibrated" && q["source"] == "fit"));
+    assert!(values.iter().any(|q| q["key"] == "D0b, Q used before calibration"));
+    // Unchanged inputs: everything is reused; --from macro reruns only the last stage.
+    let v = json(&["run", "--quick", "--out", "r", "--json"], d);
+    assert!(v["stages"].as_array().unwrap().iter().all(|s| s["status"] == "reused"));
+    let v = json(&["run", "--quick", "--out", "r", "--from", "macro", "--json"], d);
+    let st: Vec<&str> = v["stages"].as_array().unwrap().iter().map(|s| s["status"].as_str().unwrap()).collect();
+    assert_eq!(st, ["reused", "reused", "reused", "reused", "reused", "ran"]);
+    assert!(std::fs::read_dir(d.join("r")).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".partial")));
 }
 
 #[test]
@@ -42,10 +69,15 @@ fn chain_input_errors() {
     let d = dir.path();
     let (ok, _, err) = sinter(&["run", "--out", "r", "--only", "pressingg"], d);
     assert!(!ok && err.contains("unknown stage `pressingg`"), "{err}");
-    std::fs::write(d.join("typo.toml"), "[atomistc]\ntemperatures_k = [1500, 1600]\n").unwrap();
+    std::fs::write(d.join("typo.toml"), "[atomistc]\nstudy = \"none\"\n").unwrap();
     let (ok, _, err) = sinter(&["run", "typo.toml", "--out", "r"], d);
     assert!(!ok && err.contains("typo.toml") && err.contains("unknown key `atomistc`"), "{err}");
-    std::fs::write(d.join("cold.toml"), "[atomistic]\ntemperatures_k = [1500, -3]\n").unwrap();
-    let (ok, _, err) = sinter(&["run", "cold.toml", "--out", "r"], d);
-    assert!(!ok && err.contains("atomistic.temperatures_k[1]"), "{err}");
+    std::fs::write(d.join("one.toml"), "[moduli]\npressures_pa = [5e6]\n").unwrap();
+    let (ok, _, err) = sinter(&["run", "one.toml", "--out", "r"], d);
+    assert!(!ok && err.contains("moduli.pressures_pa"), "{err}");
+    std::fs::write(d.join("neg.toml"), "[moduli]\npressures_pa = [5e6, -1e6]\n").unwrap();
+    let (ok, _, err) = sinter(&["run", "neg.toml", "--out", "r"], d);
+    assert!(!ok && err.contains("moduli.pressures_pa[1]"), "{err}");
+    let (ok, _, err) = sinter(&["run", "--out", "r", "--only", "macro"], d);
+    assert!(!ok && err.contains("has not run"), "{err}");
 }

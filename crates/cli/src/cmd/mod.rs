@@ -5,4 +5,5 @@ pub mod dem;
 pub mod macro_model;
 pub mod material;
 pub mod md;
+pub mod moduli;
 pub mod run;
