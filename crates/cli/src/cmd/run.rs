@@ -379,9 +379,8 @@ pub fn run(args: Args, ctx: &Ctx) -> Result<()> {
     let moduli_dir = pipe.stage_dir("moduli");
     // The macro stage depends on everything the moduli stage depended on: its inputs hash.
     let moduli_hash = pipe.records.last().map(|r| r.inputs_hash.clone()).unwrap_or_default();
-    let macro_json = pipe.stage("macro", &serde_json::json!({"moduli_stage": moduli_hash}), &[], |dir| {
-        macro_stage(&moduli_json, &moduli_dir, &card, dir)
-    })?;
+    let macro_json = pipe
+        .stage("macro", &serde_json::json!({"moduli_stage": moduli_hash}), &[], |dir| macro_stage(&moduli_json, &moduli_dir, &card, dir))?;
 
     // Provenance and report.
     let mut hashes = serde_json::Map::new();
