@@ -1,7 +1,7 @@
 //! `sinter run`: the multiscale chain on a case (without CONFIG: the built-in NiAl case of
 //! Rojek et al.). Stages, in order, each in RUN/NN-stage/ and reused when its inputs are unchanged:
 //!
-//! 1. `atomistic`: grain-boundary diffusion by MD (the potential is found under
+//! 1. `atomistic`: grain-boundary diffusion by MD (a short study by default; the potential is found under
 //!    SINTERSCALE_SHARED/potentials; without it, or when the study's D0, Q are too uncertain, the
 //!    material card's MD values — the paper's Table 1 average — are used and marked so);
 //! 2. `pressing`: DEM cold pressing of the specimen to the target pressure;
@@ -160,7 +160,6 @@ const STAGES: [&str; 6] = ["atomistic", "pressing", "sintering", "calibration", 
 
 const SINTER_PAPER: &str = include_str!("../../../../examples/dem/sinter-paper-30mpa.toml");
 const SINTER_QUICK: &str = include_str!("../../../../examples/dem/sinter-quick.toml");
-const MD_DEFAULT: &str = include_str!("../../../../examples/md/gb-diffusion-quick.toml");
 const MD_QUICK: &str = include_str!("../../../../examples/md/gb-diffusion-tiny.toml");
 
 fn load_config(path: Option<&Path>) -> Result<(ChainConfig, String)> {
@@ -255,7 +254,9 @@ pub fn run(args: Args, ctx: &Ctx) -> Result<()> {
             input_files.push(base.join(p));
             Some(read(Path::new(p))?)
         }
-        None => Some((if args.quick { MD_QUICK } else { MD_DEFAULT }).to_string()),
+        // Both profiles run the tiny study: a converged one takes hours (gb-diffusion-paper.toml),
+        // and its card can be passed as `[atomistic] study`.
+        None => Some(MD_QUICK.to_string()),
     };
     let measured_file = args.measured.clone().or_else(|| cfg.calibration.measured.as_ref().map(|p| base.join(p)));
     if let Some(m) = &measured_file {
