@@ -760,7 +760,7 @@ fn macro_stage(moduli: &serde_json::Value, moduli_dir: &Path, card: &MaterialCar
     }))
 }
 
-fn build_report(cfg: &ChainConfig, card: &MaterialCard, pipe: &Pipeline, _stages: &[&serde_json::Value]) -> Result<Report> {
+fn build_report(cfg: &ChainConfig, card: &MaterialCard, pipe: &Pipeline, stages: &[&serde_json::Value]) -> Result<Report> {
     let mut r = Report::new(format!("sinterscale run: {}", cfg.case.name));
     r.text(format!(
         "Code version {}. The multiscale chain of Rojek et al.: MD diffusivity → DEM pressing and sintering → calibration of D0b → viscous moduli → continuum prediction. Stage times below; every parameter with its source at the end.",
@@ -792,14 +792,41 @@ fn build_report(cfg: &ChainConfig, card: &MaterialCard, pipe: &Pipeline, _stages
         }
     }
     r.heading("Parameters and their sources");
-    r.table(
-        vec!["key".into(), "value".into(), "unit".into(), "source".into(), "reference".into()],
-        card.quantities()
-            .iter()
-            .map(|(k, q)| {
-                vec![k.clone(), format!("{}", q.value), q.unit.clone(), format!("{:?}", q.source).to_lowercase(), q.reference.clone()]
-            })
-            .collect(),
-    );
+    let mut rows: Vec<Vec<String>> = card
+        .quantities()
+        .iter()
+        .map(|(k, q)| {
+            vec![k.clone(), format!("{}", q.value), q.unit.clone(), format!("{:?}", q.source).to_lowercase(), q.reference.clone()]
+        })
+        .collect();
+    // What this run used for the DEM's diffusivity, in the order of the chain.
+    let s = |v: &serde_json::Value| v.as_str().unwrap_or("").to_string();
+    if let Some(a) = stages.first() {
+        let st = &a["dem_start"];
+        rows.push(vec![
+            "DEM D0b before calibration (this run)".into(),
+            format!("{:.4e}", st["d0_m2_s"].as_f64().unwrap_or(f64::NAN)),
+            "m2/s".into(),
+            s(&st["source"]),
+            s(&st["reference"]),
+        ]);
+        rows.push(vec![
+            "DEM Q (this run)".into(),
+            format!("{:.1}", st["q_kj_mol"].as_f64().unwrap_or(f64::NAN)),
+            "kJ/mol".into(),
+            s(&st["source"]),
+            s(&st["reference"]),
+        ]);
+    }
+    if let Some(c) = stages.get(2) {
+        rows.push(vec![
+            "DEM D0b calibrated (this run)".into(),
+            format!("{:.4e}", c["d0b_m2_s"].as_f64().unwrap_or(f64::NAN)),
+            "m2/s".into(),
+            "fit".into(),
+            s(&c["measured_label"]),
+        ]);
+    }
+    r.table(vec!["key".into(), "value".into(), "unit".into(), "source".into(), "reference".into()], rows);
     Ok(r)
 }
