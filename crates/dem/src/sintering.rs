@@ -379,6 +379,64 @@ mod tests {
         }
     }
 
+    /// Energy bookkeeping of a pressure-assisted pair: the work of the external force and of the
+    /// sintering force equals the change of kinetic and elastic energy plus what the Maxwell
+    /// dashpot and the damper dissipate (to 1 % of the work done, measured 0.36 %: the elastic energy F_e²/2k_n with a
+    /// stiffness that changes along the run is not an exact potential).
+    #[test]
+    fn pair_energy_balance() {
+        let law = law();
+        let (r, t_k): (f64, f64) = (4e-6, 1673.0);
+        let m = 5910.0 * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+        let m_eff = 0.5 * m * 1e8;
+        let f_ext = 2e-3;
+        let u0 = 0.02 * r;
+        let ctx = StepContext { dt: 2e-5, time: 0.0, temperature: t_k, dtemperature_dt: 0.0 };
+        let mut g = ContactGeometry {
+            overlap: u0,
+            normal: DVec3::X,
+            v_rel: DVec3::ZERO,
+            r_eff: r / 2.0,
+            m_eff,
+            r_i: r,
+            r_j: r,
+            mat_i: 0,
+            mat_j: 0,
+            partner: Partner::Particle,
+        };
+        let mut s = SinterState { sintering: 1.0, f_e: 0.5 * f_ext, ..Default::default() };
+        let e_el0 = law.elastic_energy(&g, &s);
+        let (mut u, mut v) = (u0, 0.0f64);
+        let (mut w_ext, mut w_s, mut w_visc, mut w_damp) = (0.0, 0.0, 0.0, 0.0);
+        let mut f = law.force(&g, &mut s, &ctx);
+        for _ in 0..200_000 {
+            v += 0.5 * ctx.dt * (f_ext - f.normal) / m_eff;
+            let du = v * ctx.dt;
+            u += du;
+            g.overlap = u;
+            g.v_rel = DVec3::X * v;
+            let (fe0, us0) = (s.f_e, s.u_s);
+            f = law.force(&g, &mut s, &ctx);
+            let fs = law.sintering_force(&g, &s);
+            let fd = f.normal - s.f_e + fs;
+            w_ext += f_ext * du;
+            w_s += fs * du;
+            w_visc += 0.5 * (fe0 + s.f_e) * (s.u_s - us0);
+            w_damp += fd * du;
+            v += 0.5 * ctx.dt * (f_ext - f.normal) / m_eff;
+        }
+        let ke = 0.5 * m_eff * v * v;
+        let e_el = law.elastic_energy(&g, &s);
+        let stored = ke + e_el - e_el0;
+        let balance = w_ext + w_s - w_visc - w_damp;
+        assert!(w_visc > 0.5 * (w_ext + w_s), "the viscous flow dissipates most of the work: {w_visc} of {}", w_ext + w_s);
+        assert!(
+            (stored - balance).abs() < 0.01 * (w_ext + w_s),
+            "stored {stored:e} vs work − dissipation {balance:e} (work {:e})",
+            w_ext + w_s
+        );
+    }
+
     #[test]
     fn expansion_alone_makes_no_force_and_cold_contact_below_t_start() {
         let law = law();
