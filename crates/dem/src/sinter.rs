@@ -1023,3 +1023,30 @@ pub fn density_curve(t: &Table) -> crate::calibrate::Curve {
         relative_density: t.column("relative_density").unwrap_or_default(),
     }
 }
+
+/// Calibration of D0b with the DEM in the loop: the specimen is cold-pressed once (`pressed`) and
+/// the cycle repeated for every evaluated D0b, into `out/run-NN`. Returns the fit and every
+/// simulated curve with its D0b, in evaluation order. The caller picks the thread pool.
+#[allow(clippy::too_many_arguments)]
+pub fn calibrate_d0b(
+    s: &SinterSetup,
+    pressed: &Pressed,
+    measured: &crate::calibrate::Curve,
+    d0_start: f64,
+    bracket: (f64, f64),
+    tol_ln: f64,
+    out: &Path,
+    progress: &mut dyn FnMut(&str),
+) -> Result<(crate::calibrate::Calibration, Vec<(f64, crate::calibrate::Curve)>), String> {
+    let mut sims: Vec<(f64, crate::calibrate::Curve)> = Vec::new();
+    let fit = crate::calibrate::calibrate_d0(std::slice::from_ref(measured), d0_start, bracket, tol_ln, |d0| {
+        let mut run = s.clone();
+        run.law.params.material.gb_diffusion.d0_m2_s = d0;
+        run.press.out_dir = out.join(format!("run-{:02}", sims.len()));
+        let sum = sinter_stage(&run, pressed.duplicate(run.law.clone()), &mut |_m: &str| {}).map_err(|e| e.to_string())?;
+        progress(&format!("calibration: run {}, D0b = {d0:.4e} m²/s, final ρ {:.4}", sims.len() + 1, sum.relative_density_final));
+        sims.push((d0, sum.curve.clone()));
+        Ok(vec![sum.curve])
+    })?;
+    Ok((fit, sims))
+}

@@ -284,22 +284,13 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
             let pool = pool(threads.or(setup.press.threads))?;
             let t0 = std::time::Instant::now();
             let pressed = pool.install(|| sinter::press_stage(&setup, &mut |m: &str| ctx.progress(m)))?;
-            let mut runs = 0usize;
-            let mut last: Option<(f64, calibrate::Curve)> = None;
-            let result = calibrate::calibrate_d0(std::slice::from_ref(&curve), d0_start, (d0_min, d0_max), tol, |d0| {
-                let mut s = setup.clone();
-                s.law.params.material.gb_diffusion.d0_m2_s = d0;
-                s.press.out_dir = out.join(format!("run-{runs:02}"));
-                runs += 1;
-                let p = pressed.duplicate(s.law.clone());
-                let sum = pool.install(|| sinter::sinter_stage(&s, p, &mut |_m: &str| {})).map_err(|e| e.to_string())?;
-                ctx.progress(&format!("calibrate: run {runs}, D0b = {d0:.5e} m²/s, final ρ {:.4}", sum.relative_density_final));
-                last = Some((d0, sum.curve.clone()));
-                Ok(vec![sum.curve])
-            })
-            .map_err(|m| anyhow::anyhow!("{}: calibration failed: {m}", measured.display()))?;
+            let (result, sims) = pool
+                .install(|| {
+                    sinter::calibrate_d0b(&setup, &pressed, &curve, d0_start, (d0_min, d0_max), tol, &out, &mut |m: &str| ctx.progress(m))
+                })
+                .map_err(|m| anyhow::anyhow!("{}: calibration failed: {m}", measured.display()))?;
             // the simulated curve at the optimum (the last run is at the optimum)
-            let sim = last.map(|l| l.1).unwrap_or_default();
+            let sim = sims.last().map(|l| l.1.clone()).unwrap_or_default();
             let mut fig =
                 sinterscale_core::plot::Figure::new("calibration of D0b", "time from the start of heating [min]", "relative density");
             fig.add(sinterscale_core::plot::Series::new(

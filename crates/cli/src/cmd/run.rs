@@ -27,7 +27,7 @@ use sinterscale_core::io::{atomic_write, write_json, Table};
 use sinterscale_core::material::{MaterialCard, Quantity, SourceKind};
 use sinterscale_core::plot::{Figure, Series, Style};
 use sinterscale_core::units::Dimension;
-use sinterscale_dem::calibrate::{self, Curve};
+use sinterscale_dem::calibrate::Curve;
 use sinterscale_dem::sinter::{self, SinterSetup};
 use std::path::{Path, PathBuf};
 
@@ -581,7 +581,7 @@ fn calibration_stage(
     measured: Option<&Path>,
     dir: &Path,
     pool: &rayon::ThreadPool,
-    say: &dyn Fn(&str),
+    say: &(dyn Fn(&str) + Sync),
 ) -> Result<serde_json::Value> {
     let (curve, label) = match measured {
         Some(p) => {
@@ -629,20 +629,9 @@ fn calibration_stage(
     let pressed = pool.install(|| sinter::press_stage(&setup, &mut |_m: &str| {}))?;
     let (lo, hi) = (cfg.calibration.d0_min_m2_s.unwrap_or(1e-6), cfg.calibration.d0_max_m2_s.unwrap_or(1e-3));
     let tol = cfg.calibration.tolerance_ln.unwrap_or(0.05);
-    let mut runs = 0usize;
-    let mut sims: Vec<(f64, Curve)> = Vec::new();
-    let result = calibrate::calibrate_d0(std::slice::from_ref(&curve), start.d0_m2_s.clamp(lo, hi), (lo, hi), tol, |d0| {
-        let mut s = setup.clone();
-        s.law.params.material.gb_diffusion.d0_m2_s = d0;
-        s.press.out_dir = dir.join(format!("run-{runs:02}"));
-        runs += 1;
-        let sum =
-            pool.install(|| sinter::sinter_stage(&s, pressed.duplicate(s.law.clone()), &mut |_m: &str| {})).map_err(|e| e.to_string())?;
-        say(&format!("calibration: run {runs}, D0b = {d0:.4e} m²/s, final ρ {:.4}", sum.relative_density_final));
-        sims.push((d0, sum.curve.clone()));
-        Ok(vec![sum.curve])
-    })
-    .map_err(anyhow::Error::msg)?;
+    let (result, sims) = pool
+        .install(|| sinter::calibrate_d0b(&setup, &pressed, &curve, start.d0_m2_s.clamp(lo, hi), (lo, hi), tol, dir, &mut |m: &str| say(m)))
+        .map_err(anyhow::Error::msg)?;
     let best = sims
         .iter()
         .min_by(|a, b| (a.0.ln() - result.d0_m2_s.ln()).abs().total_cmp(&(b.0.ln() - result.d0_m2_s.ln()).abs()))
