@@ -38,8 +38,11 @@ for c in $cases; do
     # interleave the codes so that a change of machine load hits all of them alike
     x=$(lammps_rate "$in" "$pot" $n $s); rates[lammps]+="$x "; echo "$c rep $r lammps        $x atom-steps/s"
     x=$(lammps_rate "$in" "$pot" $n $s -sf opt); rates[opt]+="$x "; echo "$c rep $r lammps-sf-opt $x atom-steps/s"
+    first=""
     for t in $threads; do
       x=$(ours_rate "$cfg" "$t"); rates[ours$t]+="$x "; echo "$c rep $r sinterscale-${t}t $x atom-steps/s"
+      [ -z "$first" ] && first=$x
+      rates[pair$t]+="$(echo "$x/$first" | bc -l) "
     done
   done
   ml=$(tr ' ' '\n' <<<"${rates[lammps]}" | grep . | median)
@@ -52,6 +55,10 @@ for c in $cases; do
     [ -z "$m1" ] && m1=$m
     printf "   %-18s %10.0f atom-steps/s   x%.3f vs lammps, x%.3f vs opt, x%.3f vs our first thread count\n" \
       "sinterscale ${t}t" "$m" "$(echo "$m/$ml" | bc -l)" "$(echo "$m/$mo" | bc -l)" "$(echo "$m/$m1" | bc -l)"
+  done
+  for t in $threads; do
+    printf "   %-18s median of the per-repetition ratios to our first thread count: x%.3f\n" "sinterscale ${t}t" \
+      "$(tr ' ' '\n' <<<"${rates[pair$t]}" | grep . | median)"
   done
   unset rates
 done

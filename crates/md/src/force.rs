@@ -9,13 +9,13 @@
 //! 64-byte line (ρ_{t_j} and ρ_{t_i} value coefficients), the force pass one 128-byte block
 //! (ρ'_{t_i}, ρ'_{t_j}, (rφ)' and rφ).
 //!
-//! Determinism: with one thread the pass scatters into j directly; with several, each chunk of
-//! atoms computes its own rows in parallel and stores the per-pair contribution that belongs to
-//! j, and a second parallel pass gathers those through the transposed list. Each atom's sum is
-//! formed in the same order both ways (incoming pairs in increasing pair index, then the own row
-//! summed from zero, then the two added), and energies and virials are summed per fixed chunk of
-//! atoms and then over chunks in order, so the results are bit-for-bit identical for any number
-//! of threads.
+//! Parallelism and determinism: the rows are split into a fixed set of blocks of whole chunks
+//! (`row_blocks`, a function of the atom count and the list, never of the thread count), run in
+//! parallel. A row adds its pair's share into j directly when j lies in its own block, and into
+//! the block's spill segment otherwise; a second pass adds the spill segments into the atoms in
+//! block order. Every sum is thus formed in one order for any number of threads, and energies and
+//! virials are summed per fixed chunk of atoms and then over chunks in order, so the results are
+//! bit-for-bit identical for any number of threads.
 
 use crate::eam::EamTables;
 use crate::neighbor::NeighborList;
@@ -26,8 +26,11 @@ use rayon::prelude::*;
 /// Atoms per chunk for partial sums (fixed: independent of the thread count).
 pub const CHUNK: usize = 256;
 
+/// Most blocks of rows a force pass is split into (see `row_blocks`).
+const BLOCKS: usize = 24;
+
 /// Pairs per block of a row's two-sweep evaluation.
-const BLOCK: usize = 64;
+const SWEEP: usize = 64;
 
 #[inline(always)]
 fn prefetch(p: *const i8) {
@@ -81,8 +84,52 @@ pub struct ForceOutput {
 pub struct Workspace {
     pub rho: Vec<f64>,
     pub fp: Vec<f64>,
-    pair_b: Vec<f64>,
-    pair_f: Vec<f64>,
+    /// Density and force contributions that rows write to atoms beyond their block.
+    spill_rho: Vec<f64>,
+    spill_f: Vec<[f64; 3]>,
+}
+
+/// Rows per block (whole chunks): the unit of parallel work of a force pass.
+#[derive(Debug, Clone, Copy)]
+struct RowBlock {
+    /// The block's atoms (and rows) lo..hi.
+    lo: usize,
+    hi: usize,
+    /// The atoms hi..end that its rows may write (j of any pair of its rows <= end − 1).
+    end: usize,
+    /// Offset of its spill segment (length end − hi).
+    off: usize,
+}
+
+/// The fixed partition of the rows into blocks: at most `BLOCKS` of whole chunks, a function of
+/// the atom count and the list only, never of the thread count.
+fn row_blocks(n: usize, nl: &NeighborList) -> Vec<RowBlock> {
+    let nchunks = n.div_ceil(CHUNK);
+    let nb = nchunks.min(BLOCKS);
+    let mut out = Vec::with_capacity(nb);
+    let mut off = 0;
+    for b in 0..nb {
+        let lo = (b * nchunks / nb * CHUNK).min(n);
+        let hi = ((b + 1) * nchunks / nb * CHUNK).min(n);
+        let end = nl.row_max_j[lo..hi].iter().map(|&j| j as usize + 1).max().unwrap_or(hi).max(hi);
+        out.push(RowBlock { lo, hi, end, off });
+        off += end - hi;
+    }
+    out
+}
+
+/// Adds every block's spill segment into the atoms it covers, chunk by chunk in parallel and, for
+/// each atom, in block order (so the sums do not depend on the thread count).
+fn add_spills<T: Copy + Send + Sync>(dst: &mut [T], spill: &[T], blocks: &[RowBlock], add: impl Fn(&mut T, T) + Sync) {
+    dst.par_chunks_mut(CHUNK).enumerate().for_each(|(c, d)| {
+        let (c0, c1) = (c * CHUNK, c * CHUNK + d.len());
+        for b in blocks {
+            let (s0, s1) = (b.hi.max(c0), b.end.min(c1));
+            for j in s0..s1 {
+                add(&mut d[j - c0], spill[b.off + j - b.hi]);
+            }
+        }
+    });
 }
 
 #[derive(Clone, Copy)]
@@ -187,71 +234,51 @@ impl Eam {
 
     /// Forces into `sys.f`; energy and virial when `ev`. The list must be current.
     pub fn compute(&self, sys: &mut System, nl: &mut NeighborList, ws: &mut Workspace, ev: bool) -> ForceOutput {
-        let par = rayon::current_num_threads() > 1 && sys.len() >= 2 * CHUNK;
-        if par {
-            nl.ensure_transposed();
-        }
         if ev {
-            self.compute_impl::<true>(sys, nl, ws, par)
+            self.compute_impl::<true>(sys, nl, ws)
         } else {
-            self.compute_impl::<false>(sys, nl, ws, par)
+            self.compute_impl::<false>(sys, nl, ws)
         }
     }
 
-    fn compute_impl<const EV: bool>(&self, sys: &mut System, nl: &NeighborList, ws: &mut Workspace, par: bool) -> ForceOutput {
+    fn compute_impl<const EV: bool>(&self, sys: &mut System, nl: &NeighborList, ws: &mut Workspace) -> ForceOutput {
         let n = sys.len();
         assert_eq!(nl.start.len(), n + 1, "neighbour list does not match the system");
+        assert_eq!(nl.row_max_j.len(), n, "neighbour list does not match the system");
         let shifts = nl.shift_table(&sys.bx);
-        ws.rho.clear();
+        let blocks = row_blocks(n, nl);
+        let spill = blocks.last().map_or(0, |b| b.off + b.end - b.hi);
         ws.rho.resize(n, 0.0);
         ws.fp.resize(n, 0.0);
+        ws.spill_rho.resize(spill, 0.0);
+        ws.spill_f.resize(spill, [0.0; 3]);
         let nchunks = n.div_ceil(CHUNK);
         let x = &sys.x;
         let typ = &sys.typ;
-        // ---- density ----
-        if par {
-            ws.pair_b.resize(nl.pairs(), 0.0);
-            let pb = SyncPtr(ws.pair_b.as_mut_ptr());
-            ws.rho.par_chunks_mut(CHUNK).enumerate().for_each(|(c, rho_c)| {
-                for (o, r) in rho_c.iter_mut().enumerate() {
-                    let i = c * CHUNK + o;
-                    *r = self.rho_row::<false>(i, x, typ, nl, &shifts, std::ptr::null_mut(), pb.get());
-                }
-            });
-            let pb = &ws.pair_b;
-            ws.rho.par_chunks_mut(CHUNK).enumerate().for_each(|(c, rho_c)| {
-                for (o, r) in rho_c.iter_mut().enumerate() {
-                    let j = c * CHUNK + o;
-                    let mut inc = 0.0;
-                    for e in nl.in_start[j]..nl.in_start[j + 1] {
-                        // SAFETY: entries of the transposed list index valid atoms and pairs.
-                        let (i, k) = unsafe { *nl.in_ik.get_unchecked(e as usize) };
-                        let (i, k) = (i as usize, k as usize);
-                        let sh = unsafe { shifts.get_unchecked(*nl.s.get_unchecked(k) as usize) };
-                        let (xi, xj) = unsafe { (x.get_unchecked(i), x.get_unchecked(j)) };
-                        let d0 = xi[0] - xj[0] - sh[0];
-                        let d1 = xi[1] - xj[1] - sh[1];
-                        let d2 = xi[2] - xj[2] - sh[2];
-                        if d0 * d0 + d1 * d1 + d2 * d2 < self.cutsq {
-                            inc += unsafe { *pb.get_unchecked(k) };
-                        }
+        // ---- density: rows by block, in parallel; then the spilled parts added in block order ----
+        {
+            let rho = SyncPtr(ws.rho.as_mut_ptr());
+            let spill = SyncPtr(ws.spill_rho.as_mut_ptr());
+            blocks.par_iter().for_each(|b| {
+                // SAFETY: block b writes rho[lo..hi] and its own spill segment only; the blocks
+                // and segments are disjoint (row_blocks), and every j of its rows is >= lo.
+                unsafe {
+                    let (rho, sp) = (rho.get(), spill.get().add(b.off));
+                    std::ptr::write_bytes(rho.add(b.lo), 0, b.hi - b.lo);
+                    std::ptr::write_bytes(sp, 0, b.end - b.hi);
+                    for i in b.lo..b.hi {
+                        let own = self.rho_row(i, x, typ, nl, &shifts, rho, sp, b.hi);
+                        *rho.add(i) += own;
                     }
-                    *r += inc;
                 }
             });
-        } else {
-            let rp = ws.rho.as_mut_ptr();
-            for i in 0..n {
-                let own = self.rho_row::<true>(i, x, typ, nl, &shifts, rp, std::ptr::null_mut());
-                // SAFETY: i < n.
-                unsafe { *rp.add(i) += own };
-            }
+            add_spills(&mut ws.rho, &ws.spill_rho, &blocks, |a, b| *a += b);
         }
         // ---- embedding ----
         let mut e_embed = vec![0.0f64; nchunks];
         {
             let rho = &ws.rho;
-            let body = |(c, (fp_c, e)): (usize, (&mut [f64], &mut f64))| {
+            ws.fp.par_chunks_mut(CHUNK).zip(e_embed.par_iter_mut()).enumerate().for_each(|(c, (fp_c, e))| {
                 let mut acc = 0.0;
                 for (o, fpv) in fp_c.iter_mut().enumerate() {
                     let i = c * CHUNK + o;
@@ -262,68 +289,37 @@ impl Eam {
                     }
                 }
                 *e = acc;
-            };
-            if par {
-                ws.fp.par_chunks_mut(CHUNK).zip(e_embed.par_iter_mut()).enumerate().for_each(body);
-            } else {
-                ws.fp.chunks_mut(CHUNK).zip(e_embed.iter_mut()).enumerate().for_each(body);
-            }
+            });
         }
-        // ---- forces ----
+        // ---- forces: as the density ----
         let mut partial = vec![(0.0f64, [0.0f64; 6]); nchunks];
-        let fp = &ws.fp;
-        if par {
-            ws.pair_f.resize(nl.pairs(), 0.0);
-            let pf = SyncPtr(ws.pair_f.as_mut_ptr());
-            sys.f.par_chunks_mut(CHUNK).zip(partial.par_iter_mut()).enumerate().for_each(|(c, (f_c, part))| {
-                let mut e = 0.0;
-                let mut w = [0.0; 6];
-                for (o, fi) in f_c.iter_mut().enumerate() {
-                    let i = c * CHUNK + o;
-                    *fi = self.force_row::<false, EV>(i, x, typ, fp, nl, &shifts, std::ptr::null_mut(), pf.get(), &mut e, &mut w);
-                }
-                *part = (e, w);
-            });
-            let pf = &ws.pair_f;
-            sys.f.par_chunks_mut(CHUNK).enumerate().for_each(|(c, f_c)| {
-                for (o, fj) in f_c.iter_mut().enumerate() {
-                    let j = c * CHUNK + o;
-                    let mut inc = [0.0f64; 3];
-                    for e in nl.in_start[j]..nl.in_start[j + 1] {
-                        // SAFETY: as above.
-                        let (i, k) = unsafe { *nl.in_ik.get_unchecked(e as usize) };
-                        let (i, k) = (i as usize, k as usize);
-                        let sh = unsafe { shifts.get_unchecked(*nl.s.get_unchecked(k) as usize) };
-                        let (xi, xj) = unsafe { (x.get_unchecked(i), x.get_unchecked(j)) };
-                        let d0 = xi[0] - xj[0] - sh[0];
-                        let d1 = xi[1] - xj[1] - sh[1];
-                        let d2 = xi[2] - xj[2] - sh[2];
-                        if d0 * d0 + d1 * d1 + d2 * d2 < self.cutsq {
-                            let fpair = unsafe { *pf.get_unchecked(k) };
-                            inc[0] -= d0 * fpair;
-                            inc[1] -= d1 * fpair;
-                            inc[2] -= d2 * fpair;
+        {
+            let fp = &ws.fp;
+            let f = SyncPtr(sys.f.as_mut_ptr());
+            let spill = SyncPtr(ws.spill_f.as_mut_ptr());
+            let part = SyncPtr(partial.as_mut_ptr());
+            blocks.par_iter().for_each(|b| {
+                // SAFETY: as for the density; block b also owns the chunk partials of its rows
+                // (blocks are whole chunks).
+                unsafe {
+                    let (f, sp) = (f.get(), spill.get().add(b.off));
+                    std::ptr::write_bytes(f.add(b.lo), 0, b.hi - b.lo);
+                    std::ptr::write_bytes(sp, 0, b.end - b.hi);
+                    let mut c = b.lo / CHUNK;
+                    while c * CHUNK < b.hi {
+                        let mut e = 0.0;
+                        let mut w = [0.0; 6];
+                        for i in c * CHUNK..((c + 1) * CHUNK).min(b.hi) {
+                            let own = self.force_row::<EV>(i, x, typ, fp, nl, &shifts, f, sp, b.hi, &mut e, &mut w);
+                            let fi = &mut *f.add(i);
+                            *fi = [fi[0] + own[0], fi[1] + own[1], fi[2] + own[2]];
                         }
+                        *part.get().add(c) = (e, w);
+                        c += 1;
                     }
-                    *fj = [inc[0] + fj[0], inc[1] + fj[1], inc[2] + fj[2]];
                 }
             });
-        } else {
-            for f in sys.f.iter_mut() {
-                *f = [0.0; 3];
-            }
-            let fptr = sys.f.as_mut_ptr();
-            for (c, part) in partial.iter_mut().enumerate() {
-                let mut e = 0.0;
-                let mut w = [0.0; 6];
-                for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                    let own = self.force_row::<true, EV>(i, x, typ, fp, nl, &shifts, fptr, std::ptr::null_mut(), &mut e, &mut w);
-                    // SAFETY: i < n.
-                    let fi = unsafe { &mut *fptr.add(i) };
-                    *fi = [fi[0] + own[0], fi[1] + own[1], fi[2] + own[2]];
-                }
-                *part = (e, w);
-            }
+            add_spills(&mut sys.f, &ws.spill_f, &blocks, |a, b| *a = [a[0] + b[0], a[1] + b[1], a[2] + b[2]]);
         }
         let mut out = ForceOutput::default();
         if EV {
@@ -344,15 +340,15 @@ impl Eam {
         out
     }
 
-    /// Density row of atom i: returns Σ_j ρ_{t_j}(r) over its own pairs (from zero). With
-    /// SCATTER, adds ρ_{t_i}(r) into rho[j]; otherwise stores it in pair_b[k].
+    /// Density row of atom i: returns Σ_j ρ_{t_j}(r) over its own pairs (from zero) and adds
+    /// ρ_{t_i}(r) to atom j: into rho[j] when j < hi (j is in i's block), else into spill[j − hi].
     ///
-    /// The row is done in two sweeps over blocks of pairs: distances and table indices first,
+    /// The row is done in two sweeps over runs of `SWEEP` pairs: distances and table indices first,
     /// then the table lookups (prefetched a few pairs ahead), so that the cache misses on the
     /// tables of independent pairs overlap. The summation order is the pair order either way.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn rho_row<const SCATTER: bool>(
+    unsafe fn rho_row(
         &self,
         i: usize,
         x: &[[f64; 3]],
@@ -360,23 +356,24 @@ impl Eam {
         nl: &NeighborList,
         shifts: &[[f64; 3]],
         rho: *mut f64,
-        pair_b: *mut f64,
+        spill: *mut f64,
+        hi: usize,
     ) -> f64 {
-        // SAFETY: the neighbour list was built for this system: every j < n, every code indexes
-        // `shifts`, and pair indices lie in [0, pairs); table indices are in range because
-        // 1 <= m <= nr - 1 and the type pair index is < nt².
+        // SAFETY (the caller's and this function's): the neighbour list was built for this system:
+        // every j < n, every code indexes `shifts`; j < hi lands in the caller's block and
+        // j − hi in its spill segment (j <= row_max_j); table indices are in range because
+        // 1 <= m <= nr − 1 and the type pair index is < nt².
         unsafe {
             let xi = *x.get_unchecked(i);
             let row = *typ.get_unchecked(i) as usize * self.nt;
             let (k0, k1) = (*nl.start.get_unchecked(i) as usize, *nl.start.get_unchecked(i + 1) as usize);
             let mut own = 0.0;
-            let mut bk = [0u32; BLOCK];
-            let mut bj = [0u32; BLOCK];
-            let mut bt = [0u32; BLOCK];
-            let mut bp = [0.0f64; BLOCK];
+            let mut bj = [0u32; SWEEP];
+            let mut bt = [0u32; SWEEP];
+            let mut bp = [0.0f64; SWEEP];
             let mut kb = k0;
             while kb < k1 {
-                let ke = (kb + BLOCK).min(k1);
+                let ke = (kb + SWEEP).min(k1);
                 let mut nb = 0;
                 for k in kb..ke {
                     let j = *nl.j.get_unchecked(k) as usize;
@@ -391,7 +388,6 @@ impl Eam {
                         let tt = row + *typ.get_unchecked(j) as usize;
                         let idx = m * self.ntt + tt;
                         prefetch(self.rho_tab.as_ptr().add(idx) as *const i8);
-                        *bk.get_unchecked_mut(nb) = k as u32;
                         *bj.get_unchecked_mut(nb) = j as u32;
                         *bt.get_unchecked_mut(nb) = idx as u32;
                         *bp.get_unchecked_mut(nb) = p;
@@ -403,11 +399,9 @@ impl Eam {
                     let c = &self.rho_tab.get_unchecked(*bt.get_unchecked(e) as usize).0;
                     own += ((c[0] * p + c[1]) * p + c[2]) * p + c[3];
                     let b = ((c[4] * p + c[5]) * p + c[6]) * p + c[7];
-                    if SCATTER {
-                        *rho.add(*bj.get_unchecked(e) as usize) += b;
-                    } else {
-                        *pair_b.add(*bk.get_unchecked(e) as usize) = b;
-                    }
+                    let j = *bj.get_unchecked(e) as usize;
+                    let dst = if j < hi { rho.add(j) } else { spill.add(j - hi) };
+                    *dst += b;
                 }
                 kb = ke;
             }
@@ -415,12 +409,11 @@ impl Eam {
         }
     }
 
-    /// Force row of atom i: returns its own force sum (from zero). With SCATTER, subtracts the
-    /// pair force from f[j]; otherwise stores the scalar in pair_f[k]. Two sweeps per block of
-    /// pairs, as in `rho_row`.
+    /// Force row of atom i: returns its own force sum (from zero) and subtracts the pair force
+    /// from atom j (in f[j] or spill[j − hi], as in `rho_row`). Two sweeps per run of pairs.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn force_row<const SCATTER: bool, const EV: bool>(
+    unsafe fn force_row<const EV: bool>(
         &self,
         i: usize,
         x: &[[f64; 3]],
@@ -429,7 +422,8 @@ impl Eam {
         nl: &NeighborList,
         shifts: &[[f64; 3]],
         f: *mut [f64; 3],
-        pair_f: *mut f64,
+        spill: *mut [f64; 3],
+        hi: usize,
         e: &mut f64,
         w: &mut [f64; 6],
     ) -> [f64; 3] {
@@ -440,15 +434,14 @@ impl Eam {
             let row = *typ.get_unchecked(i) as usize * self.nt;
             let (k0, k1) = (*nl.start.get_unchecked(i) as usize, *nl.start.get_unchecked(i + 1) as usize);
             let mut own = [0.0f64; 3];
-            let mut bk = [0u32; BLOCK];
-            let mut bj = [0u32; BLOCK];
-            let mut bt = [0u32; BLOCK];
-            let mut bp = [0.0f64; BLOCK];
-            let mut br = [0.0f64; BLOCK];
-            let mut bd = [[0.0f64; 3]; BLOCK];
+            let mut bj = [0u32; SWEEP];
+            let mut bt = [0u32; SWEEP];
+            let mut bp = [0.0f64; SWEEP];
+            let mut br = [0.0f64; SWEEP];
+            let mut bd = [[0.0f64; 3]; SWEEP];
             let mut kb = k0;
             while kb < k1 {
-                let ke = (kb + BLOCK).min(k1);
+                let ke = (kb + SWEEP).min(k1);
                 let mut nb = 0;
                 for k in kb..ke {
                     let j = *nl.j.get_unchecked(k) as usize;
@@ -465,7 +458,6 @@ impl Eam {
                         let idx = m * self.ntt + tt;
                         prefetch(self.frc_tab.as_ptr().add(idx) as *const i8);
                         prefetch((self.frc_tab.as_ptr().add(idx) as *const i8).add(64));
-                        *bk.get_unchecked_mut(nb) = k as u32;
                         *bj.get_unchecked_mut(nb) = j as u32;
                         *bt.get_unchecked_mut(nb) = idx as u32;
                         *bp.get_unchecked_mut(nb) = p;
@@ -492,14 +484,10 @@ impl Eam {
                     own[0] += d0 * fpair;
                     own[1] += d1 * fpair;
                     own[2] += d2 * fpair;
-                    if SCATTER {
-                        let fj = &mut *f.add(j);
-                        fj[0] -= d0 * fpair;
-                        fj[1] -= d1 * fpair;
-                        fj[2] -= d2 * fpair;
-                    } else {
-                        *pair_f.add(*bk.get_unchecked(q) as usize) = fpair;
-                    }
+                    let fj = &mut *(if j < hi { f.add(j) } else { spill.add(j - hi) });
+                    fj[0] -= d0 * fpair;
+                    fj[1] -= d1 * fpair;
+                    fj[2] -= d2 * fpair;
                     if EV {
                         *e += phi;
                         w[0] += d0 * d0 * fpair;

@@ -7,8 +7,9 @@
 //! separation is d = x_i − x_j − S[s]. Building wraps the atoms into the box and sorts them by
 //! cell (a stable counting sort), so neighbours are near in memory. The list is rebuilt when an
 //! atom has moved more than half the skin since the last build (or the box has changed by as
-//! much). For threaded force evaluation the transposed list (for each j, the pairs (i, k) in
-//! which j is the second atom, in increasing k) is built on demand.
+//! much). Since j > i in every pair, the writes a row makes go to atoms at or after it; the
+//! largest j of each row (`row_max_j`) bounds them, which the threaded force kernel uses to size
+//! the buffers of the writes that leave a block of rows.
 
 use crate::system::{SimBox, System};
 use crate::MdError;
@@ -29,11 +30,8 @@ pub struct NeighborList {
     /// Wrapped positions and box at the last build.
     pub x_ref: Vec<[f64; 3]>,
     pub box_ref: Option<SimBox>,
-    /// Transposed list (valid when `transposed` is true).
-    pub in_start: Vec<u32>,
-    /// For each incoming entry: (i, k) with i the first atom of pair k.
-    pub in_ik: Vec<(u32, u32)>,
-    pub transposed: bool,
+    /// Largest j in each row (i itself for a row without pairs).
+    pub row_max_j: Vec<u32>,
     /// Number of builds so far.
     pub builds: u64,
     /// Whether the last build sorted the atoms.
@@ -244,35 +242,11 @@ impl NeighborList {
             self.s.extend_from_slice(&ss);
         }
         self.images = images;
-        self.transposed = false;
+        self.row_max_j = (0..n)
+            .into_par_iter()
+            .map(|i| self.j[self.start[i] as usize..self.start[i + 1] as usize].iter().copied().max().unwrap_or(i as u32).max(i as u32))
+            .collect();
         Ok(())
-    }
-
-    /// Builds the transposed list if it is not current.
-    pub fn ensure_transposed(&mut self) {
-        if self.transposed {
-            return;
-        }
-        let n = self.start.len() - 1;
-        let mut cnt = vec![0u32; n + 1];
-        for &j in &self.j {
-            cnt[j as usize + 1] += 1;
-        }
-        for a in 0..n {
-            cnt[a + 1] += cnt[a];
-        }
-        let mut fill = cnt.clone();
-        let mut ik = vec![(0u32, 0u32); self.j.len()];
-        for i in 0..n {
-            for k in self.start[i]..self.start[i + 1] {
-                let j = self.j[k as usize] as usize;
-                ik[fill[j] as usize] = (i as u32, k);
-                fill[j] += 1;
-            }
-        }
-        self.in_start = cnt;
-        self.in_ik = ik;
-        self.transposed = true;
     }
 
     /// Lattice translations of the image codes for the current box.
