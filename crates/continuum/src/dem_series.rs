@@ -23,6 +23,8 @@ pub struct DieSeries {
     pub sigma_z_pa: Vec<f64>,
     pub sigma_r_pa: Vec<f64>,
     pub sigma_sint_pa: Vec<f64>,
+    /// Mean neck radius over particle radius of the sintering contacts (may be empty: unknown).
+    pub neck_radius_over_r: Vec<f64>,
 }
 
 /// One windowed sample of the moduli along a run.
@@ -40,6 +42,8 @@ pub struct RunSample {
     pub eta_v_pa_s: Option<f64>,
     /// |Δσ_z| over the window relative to |σ_z|: small where the elastic part is negligible.
     pub stress_change: f64,
+    /// Window mean of the mean neck radius a/r (NaN when the series has none).
+    pub neck_radius_over_r: f64,
 }
 
 /// Windowed moduli along `s`: windows of `window_s`, centred every `window_s/2`, over
@@ -57,6 +61,9 @@ pub fn moduli_along_run(s: &DieSeries, window_s: f64, alpha: f64, t_from: f64, t
         if v.len() != n {
             return Err(format!("series column {name} has {} rows, time_s has {n}", v.len()));
         }
+    }
+    if !s.neck_radius_over_r.is_empty() && s.neck_radius_over_r.len() != n {
+        return Err(format!("series column neck_radius_over_r has {} rows, time_s has {n}", s.neck_radius_over_r.len()));
     }
     if window_s.is_nan() || window_s <= 0.0 || n < 3 {
         return Err("a moduli extraction needs a positive window and at least 3 rows".into());
@@ -97,6 +104,7 @@ pub fn moduli_along_run(s: &DieSeries, window_s: f64, alpha: f64, t_from: f64, t
             eta_s_pa_s: e14.eta_s_pa_s,
             eta_v_pa_s: e14.eta_v_pa_s,
             stress_change: (s.sigma_z_pa[k1] - s.sigma_z_pa[k0]).abs() / sz.abs().max(f64::MIN_POSITIVE),
+            neck_radius_over_r: if s.neck_radius_over_r.is_empty() { f64::NAN } else { mean(&s.neck_radius_over_r) },
         });
     }
     Ok(out)
@@ -130,17 +138,95 @@ pub struct Collapse {
 }
 
 fn spread_at(runs: &[Vec<ModuliSample>], rho: f64, pick: fn(&ModuliSample) -> f64) -> f64 {
-    let vals: Vec<f64> = runs
-        .iter()
-        .map(|r| {
-            let x: Vec<f64> = r.iter().map(|s| s.relative_density).collect();
-            let y: Vec<f64> = r.iter().map(|s| pick(s).ln()).collect();
-            Pchip::new(x, y).eval(rho).exp()
-        })
-        .collect();
+    let curves: Vec<(Vec<f64>, Vec<f64>)> =
+        runs.iter().map(|r| (r.iter().map(|s| s.relative_density).collect(), r.iter().map(pick).collect())).collect();
+    spread_of_curves(&curves, rho)
+}
+
+/// (max − min)/geometric mean of the curves (x sorted and distinct, y > 0) at x, each
+/// interpolated monotonically in ln y.
+fn spread_of_curves(curves: &[(Vec<f64>, Vec<f64>)], x: f64) -> f64 {
+    let vals: Vec<f64> = curves.iter().map(|(xs, ys)| Pchip::new(xs.clone(), ys.iter().map(|v| v.ln()).collect()).eval(x).exp()).collect();
     let (lo, hi) = vals.iter().fold((f64::INFINITY, 0f64), |(a, b), &v| (a.min(v), b.max(v)));
     let gm = (vals.iter().map(|v| v.ln()).sum::<f64>() / vals.len() as f64).exp();
     (hi - lo) / gm
+}
+
+/// Median and largest spread of the curves at `points` abscissae across their common range, and
+/// that range; None when the ranges do not overlap.
+fn spread_over_common_range(curves: &[(Vec<f64>, Vec<f64>)], points: usize) -> Option<((f64, f64), f64, f64)> {
+    let lo = curves.iter().map(|c| c.0[0]).fold(f64::MIN, f64::max);
+    let hi = curves.iter().map(|c| c.0[c.0.len() - 1]).fold(f64::MAX, f64::min);
+    if hi <= lo || points == 0 {
+        return None;
+    }
+    let mut v: Vec<f64> = (0..points).map(|k| spread_of_curves(curves, lo + (hi - lo) * (k as f64 + 0.5) / points as f64)).collect();
+    v.sort_by(f64::total_cmp);
+    Some(((lo, hi), v[v.len() / 2], v[v.len() - 1]))
+}
+
+/// How well the runs' moduli collapse onto one curve of the mean neck radius a/r instead of the
+/// density. In the viscous contact law the normal dashpot is η_n = π a⁴/(8 D_eff), so runs that
+/// reach a density along different paths (pressure against time at temperature) with different
+/// necks need not share η_v(ρ); if they share η_v(a/r), the neck, not the density, is the state
+/// variable that the spread on density is missing.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct NeckCollapse {
+    /// The common range of a/r.
+    pub neck_range: (f64, f64),
+    pub eta_v_spread_median: f64,
+    pub eta_v_spread_max: f64,
+    pub eta_s_spread_median: f64,
+    pub eta_s_spread_max: f64,
+    /// Spread of a/r itself at equal density (over the common density range).
+    pub neck_at_equal_density_spread_median: f64,
+    pub points: usize,
+}
+
+/// The collapse on neck radius of several runs' windowed samples (those with both moduli positive
+/// and a known neck radius); None when fewer than two runs have 3 such samples or the ranges do
+/// not overlap. Each run's neck radius must grow along the run (it does: necks only grow).
+pub fn collapse_on_neck(runs: &[Vec<RunSample>], points: usize) -> Option<NeckCollapse> {
+    let usable: Vec<Vec<&RunSample>> = runs
+        .iter()
+        .map(|r| {
+            let mut v: Vec<&RunSample> = r
+                .iter()
+                .filter(|s| s.neck_radius_over_r > 0.0 && s.eta_s_pa_s.is_some_and(|e| e > 0.0) && s.eta_v_pa_s.is_some_and(|e| e > 0.0))
+                .collect();
+            v.sort_by(|a, b| a.neck_radius_over_r.total_cmp(&b.neck_radius_over_r));
+            v.dedup_by(|b, a| b.neck_radius_over_r - a.neck_radius_over_r < 1e-12);
+            v
+        })
+        .filter(|v| v.len() >= 3)
+        .collect();
+    if usable.len() < 2 {
+        return None;
+    }
+    let on_neck = |pick: fn(&RunSample) -> f64| -> Vec<(Vec<f64>, Vec<f64>)> {
+        usable.iter().map(|r| (r.iter().map(|s| s.neck_radius_over_r).collect(), r.iter().map(|s| pick(s)).collect())).collect()
+    };
+    let (range, vm, vx) = spread_over_common_range(&on_neck(|s| s.eta_v_pa_s.unwrap_or(f64::NAN)), points)?;
+    let (_, sm, sx) = spread_over_common_range(&on_neck(|s| s.eta_s_pa_s.unwrap_or(f64::NAN)), points)?;
+    let on_density: Vec<(Vec<f64>, Vec<f64>)> = usable
+        .iter()
+        .map(|r| {
+            let mut v: Vec<&&RunSample> = r.iter().collect();
+            v.sort_by(|a, b| a.relative_density.total_cmp(&b.relative_density));
+            v.dedup_by(|b, a| b.relative_density - a.relative_density < 1e-12);
+            (v.iter().map(|s| s.relative_density).collect(), v.iter().map(|s| s.neck_radius_over_r).collect())
+        })
+        .collect();
+    let (_, nm, _) = spread_over_common_range(&on_density, points)?;
+    Some(NeckCollapse {
+        neck_range: range,
+        eta_v_spread_median: vm,
+        eta_v_spread_max: vx,
+        eta_s_spread_median: sm,
+        eta_s_spread_max: sx,
+        neck_at_equal_density_spread_median: nm,
+        points,
+    })
 }
 
 /// Spread of the runs' moduli at `points` densities across their common range. Each run's
@@ -237,5 +323,46 @@ mod tests {
         let expect = 0.1 / 1.1f64.sqrt();
         assert!((c.eta_s_spread_median - expect).abs() < 1e-12 && (c.eta_v_spread_max - expect).abs() < 1e-12, "{c:?}");
         assert!(collapse(&[mk(1.0)], 8).is_err());
+    }
+
+    /// Runs whose η_v = C (a/r)⁴ but whose necks at equal density differ by a factor f per run:
+    /// on density they spread by (f⁴ − 1)/f² (two runs), on neck radius not at all.
+    #[test]
+    fn collapse_on_neck_finds_the_state_variable() {
+        let run = |f: f64| -> Vec<RunSample> {
+            (0..12)
+                .map(|k| {
+                    let rho = 0.58 + 0.01 * k as f64;
+                    let a = f * (0.3 + 2.0 * (rho - 0.58));
+                    RunSample {
+                        time_s: k as f64,
+                        temperature_k: 1673.0,
+                        relative_density: rho,
+                        sigma_z_pa: -1e7,
+                        sigma_r_pa: -5e6,
+                        sigma_sint_pa: 1e6,
+                        strain_rate_z_per_s: -1e-4,
+                        eta_s_pa_s: Some(3e10 * a * a),
+                        eta_v_pa_s: Some(2e12 * a.powi(4)),
+                        stress_change: 0.0,
+                        neck_radius_over_r: a,
+                    }
+                })
+                .collect()
+        };
+        let runs = [run(1.0), run(1.05)];
+        let c = collapse_on_neck(&runs, 8).unwrap();
+        // the runs' a/r grids differ, so the residue is the monotone cubic's interpolation error
+        // of ln a⁴ between samples 0.02 apart (~1e-4), against 0.2 on density
+        assert!(c.eta_v_spread_max < 1e-3 && c.eta_s_spread_max < 1e-3, "{c:?}");
+        let nd = 0.05 / 1.05f64.sqrt();
+        assert!((c.neck_at_equal_density_spread_median - nd).abs() < 1e-9, "{c:?}");
+        let on_density = collapse(&runs.iter().map(|r| sorted_unique(table_samples(r))).collect::<Vec<_>>(), 8).unwrap();
+        let expect = (1.05f64.powi(4) - 1.0) / 1.05f64.powi(2);
+        assert!((on_density.eta_v_spread_median - expect).abs() < 1e-9, "{on_density:?}");
+        // without necks there is nothing to say
+        let bare: Vec<Vec<RunSample>> =
+            runs.iter().map(|r| r.iter().map(|s| RunSample { neck_radius_over_r: f64::NAN, ..*s }).collect()).collect();
+        assert!(collapse_on_neck(&bare, 8).is_none());
     }
 }

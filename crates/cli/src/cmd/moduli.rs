@@ -6,7 +6,7 @@
 use crate::output::Ctx;
 use anyhow::{Context, Result};
 use serde::Deserialize;
-use sinterscale_continuum::dem_series::{collapse, moduli_along_run, sorted_unique, table_samples, DieSeries, RunSample};
+use sinterscale_continuum::dem_series::{collapse, collapse_on_neck, moduli_along_run, sorted_unique, table_samples, DieSeries, RunSample};
 use sinterscale_continuum::{ModuliSample, ModuliTable, Provenance};
 use sinterscale_core::config::{load_toml, Checker};
 use sinterscale_core::constants::K_B_J_PER_K;
@@ -97,6 +97,7 @@ fn read_series(csv: &Path) -> Result<(DieSeries, Vec<f64>)> {
             sigma_z_pa: col("sigma_zz_pa"),
             sigma_r_pa: col("sigma_rr_pa"),
             sigma_sint_pa: col("sigma_sint_pa"),
+            neck_radius_over_r: t.column("neck_radius_over_r").unwrap_or_default(),
         },
         col("stage"),
     ))
@@ -155,6 +156,7 @@ pub fn study(setup: &SinterSetup, cfg: &ModuliConfig, out: &Path, ctx: &Ctx) -> 
         r.iter().sum::<f64>() / r.len().max(1) as f64
     };
     let mut per_run = Vec::new();
+    let mut windowed = Vec::new();
     for s in &runs {
         let p = s.pressure.eval(s.hold.0);
         let csv = s.press.out_dir.join("sinter.csv");
@@ -182,6 +184,7 @@ pub fn study(setup: &SinterSetup, cfg: &ModuliConfig, out: &Path, ctx: &Ctx) -> 
             "eta_s_pa_s",
             "eta_v_pa_s",
             "stress_change",
+            "neck_radius_over_r",
         ]);
         for x in &samples {
             t.push(vec![
@@ -195,17 +198,20 @@ pub fn study(setup: &SinterSetup, cfg: &ModuliConfig, out: &Path, ctx: &Ctx) -> 
                 x.eta_s_pa_s.unwrap_or(f64::NAN),
                 x.eta_v_pa_s.unwrap_or(f64::NAN),
                 x.stress_change,
+                x.neck_radius_over_r,
             ]);
         }
         let csv_out = out.join(format!("moduli-{}MPa.csv", p / 1e6));
         t.write_csv(&csv_out)?;
         per_run.push(RunModuli { pressure_pa: p, table, csv: csv_out });
+        windowed.push(samples);
     }
     let t_hold = setup.temperature.eval(setup.hold.0);
     let eref = eta_ref(setup, t_hold, r_mean);
     // Collapse across pressures.
     let tables: Vec<Vec<ModuliSample>> = per_run.iter().filter(|r| r.table.len() >= 2).map(|r| r.table.clone()).collect();
     let coll = if tables.len() >= 2 { collapse(&tables, 10).ok() } else { None };
+    let neck_coll = collapse_on_neck(&windowed, 10);
     // The table from the chosen run.
     let fit_p = cfg.fit_pressure_pa.unwrap_or_else(|| per_run.iter().map(|r| r.pressure_pa).fold(0.0, f64::max));
     let fit_run =
@@ -309,6 +315,18 @@ pub fn study(setup: &SinterSetup, cfg: &ModuliConfig, out: &Path, ctx: &Ctx) -> 
         )),
         None => text.push_str("  collapse: the runs' density ranges do not overlap; compare the plots\n"),
     }
+    if let Some(c) = &neck_coll {
+        text.push_str(&format!(
+            "  collapse on neck radius a/r {:.4}..{:.4}: η_v spread median {:.1} % (max {:.1} %), η_s median {:.1} % (max {:.1} %); a/r at equal ρ spreads {:.1} %\n",
+            c.neck_range.0,
+            c.neck_range.1,
+            100.0 * c.eta_v_spread_median,
+            100.0 * c.eta_v_spread_max,
+            100.0 * c.eta_s_spread_median,
+            100.0 * c.eta_s_spread_max,
+            100.0 * c.neck_at_equal_density_spread_median
+        ));
+    }
     text.push_str(&format!(
         "  table ({:.0} MPa run): η_s = {:.3e} ρ^{:.2}, η_v = {:.3e} ρ^{:.2}/(1−ρ)^{:.2}, σ_sint = {:.3e} ρ^{:.2} → {}\n",
         fit_run.pressure_pa / 1e6,
@@ -327,6 +345,7 @@ pub fn study(setup: &SinterSetup, cfg: &ModuliConfig, out: &Path, ctx: &Ctx) -> 
         "eta_ref_pa_s": eref,
         "runs": per_run.iter().map(|r| serde_json::json!({"pressure_pa": r.pressure_pa, "samples": r.table.len(), "csv": r.csv, "out_dir": runs.iter().find(|s| (s.pressure.eval(s.hold.0) - r.pressure_pa).abs() < 1.0).map(|s| s.press.out_dir.clone())})).collect::<Vec<_>>(),
         "collapse": coll,
+        "collapse_on_neck": neck_coll,
         "fit_pressure_pa": fit_run.pressure_pa,
         "fit": fit,
         "skorokhod_eta0_pa_s": eta0,
