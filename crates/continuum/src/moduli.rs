@@ -152,8 +152,12 @@ pub enum FitError {
 
 /// Least-squares fit in log space of φ = a ρ^b to η_s and σ_sint and ψ = c ρ^d/(1−ρ)^e to η_v:
 /// ln η_s = ln a + b ln ρ,  ln η_v = ln c + d ln ρ − e ln(1 − ρ),  ln σ_sint = ln a' + b' ln ρ.
-/// Every sample must have 0 < ρ < 1 and positive η_s, η_v, σ_sint. The fitted forms are not
-/// forced to be monotone; check [`PowerForm::is_increasing`] if that matters.
+/// Every sample must have 0 < ρ < 1 and positive η_s, η_v, σ_sint. The exponents are constrained
+/// to b, d, e ≥ 0, so every fitted form is non-decreasing in ρ on (0, 1), also beyond the data
+/// (an unconstrained ψ can come out with e < 0, peak inside (0, 1) and fall towards full
+/// density): the least-squares optimum under the bounds is the best feasible one of the fits with
+/// each subset of the exponents held at 0 (the optimum of a convex quadratic under bounds is the
+/// unconstrained optimum on one face of them).
 pub fn fit_moduli(samples: &[ModuliSample]) -> Result<ModuliFit, FitError> {
     for (index, s) in samples.iter().enumerate() {
         let bad = |message: String| FitError::BadSample { index, message };
@@ -174,17 +178,42 @@ pub fn fit_moduli(samples: &[ModuliSample]) -> Result<ModuliFit, FitError> {
     }
     let lr: Vec<f64> = samples.iter().map(|s| s.relative_density.ln()).collect();
     let lp: Vec<f64> = samples.iter().map(|s| (1.0 - s.relative_density).ln()).collect();
-    let two: Vec<Vec<f64>> = lr.iter().map(|&x| vec![1.0, x]).collect();
-    let three: Vec<Vec<f64>> = lr.iter().zip(&lp).map(|(&x, &y)| vec![1.0, x, -y]).collect();
-    let fit2 = |ys: Vec<f64>, what: &'static str| -> Result<(PowerForm, f64), FitError> {
-        let (p, rms) = least_squares(&two, &ys).ok_or(FitError::Degenerate(what))?;
-        Ok((PowerForm { a: p[0].exp(), b: p[1], e: 0.0 }, rms))
+    // ln y = ln a + b ln ρ − e ln(1 − ρ) with b, e ≥ 0: the best feasible fit over the faces
+    let fit = |ys: Vec<f64>, with_e: bool, what: &'static str| -> Result<(PowerForm, f64), FitError> {
+        let mut best: Option<(PowerForm, f64)> = None;
+        for (free_b, free_e) in [(true, true), (true, false), (false, true), (false, false)] {
+            if free_e && !with_e {
+                continue;
+            }
+            let x: Vec<Vec<f64>> = lr
+                .iter()
+                .zip(&lp)
+                .map(|(&a, &c)| {
+                    let mut row = vec![1.0];
+                    if free_b {
+                        row.push(a);
+                    }
+                    if free_e {
+                        row.push(-c);
+                    }
+                    row
+                })
+                .collect();
+            let Some((p, rms)) = least_squares(&x, &ys) else { continue };
+            let b = if free_b { p[1] } else { 0.0 };
+            let e = if free_e { p[p.len() - 1] } else { 0.0 };
+            if b < 0.0 || e < 0.0 {
+                continue;
+            }
+            if best.as_ref().is_none_or(|(_, r)| rms < *r) {
+                best = Some((PowerForm { a: p[0].exp(), b, e }, rms));
+            }
+        }
+        best.ok_or(FitError::Degenerate(what))
     };
-    let (eta_s, r_s) = fit2(samples.iter().map(|s| s.eta_s_pa_s.ln()).collect(), "eta_s")?;
-    let (sigma_sint, r_k) = fit2(samples.iter().map(|s| s.sigma_sint_pa.ln()).collect(), "sigma_sint")?;
-    let yv: Vec<f64> = samples.iter().map(|s| s.eta_v_pa_s.ln()).collect();
-    let (p, r_v) = least_squares(&three, &yv).ok_or(FitError::Degenerate("eta_v"))?;
-    let eta_v = PowerForm { a: p[0].exp(), b: p[1], e: p[2] };
+    let (eta_s, r_s) = fit(samples.iter().map(|s| s.eta_s_pa_s.ln()).collect(), false, "eta_s")?;
+    let (sigma_sint, r_k) = fit(samples.iter().map(|s| s.sigma_sint_pa.ln()).collect(), false, "sigma_sint")?;
+    let (eta_v, r_v) = fit(samples.iter().map(|s| s.eta_v_pa_s.ln()).collect(), true, "eta_v")?;
     Ok(ModuliFit { eta_s, eta_v, sigma_sint, rms_log_residual: [r_s, r_v, r_k] })
 }
 
@@ -316,6 +345,28 @@ mod tests {
         assert!((v.eta_s_pa_s - 2e12 * 0.64).abs() < 1e-3);
         assert!((v.eta_v_pa_s - 4.0 / 3.0 * 2e12 * 0.512 / 0.2).abs() < 1e-2);
         assert!((v.sigma_sint_pa - 1.5e6 * 0.64).abs() < 1e-9);
+    }
+
+    /// Data that fall towards full density (ψ with e = −3) get the best monotone fit: e held at
+    /// 0 and d the plain power-law least-squares slope, not the unconstrained e < 0.
+    #[test]
+    fn fit_is_monotone_under_the_bounds() {
+        let truth = PowerForm { a: 2e18, b: 20.0, e: -3.0 };
+        let samples: Vec<ModuliSample> = (0..10)
+            .map(|i| {
+                let r = 0.6 + 0.015 * i as f64;
+                ModuliSample { relative_density: r, eta_s_pa_s: 1e10 * r * r, eta_v_pa_s: truth.eval(r), sigma_sint_pa: 1e6 * r * r }
+            })
+            .collect();
+        let f = fit_moduli(&samples).unwrap();
+        assert_eq!(f.eta_v.e, 0.0, "{:?}", f.eta_v);
+        assert!(f.eta_v.is_increasing() && (1..99).all(|k| f.eta_v.eval(k as f64 / 100.0) <= f.eta_v.eval((k + 1) as f64 / 100.0)));
+        // the face e = 0 is a plain fit of ln η_v on ln ρ
+        let (x, y): (Vec<f64>, Vec<f64>) = samples.iter().map(|s| (s.relative_density.ln(), s.eta_v_pa_s.ln())).unzip();
+        let (xm, ym) = (x.iter().sum::<f64>() / 10.0, y.iter().sum::<f64>() / 10.0);
+        let slope = x.iter().zip(&y).map(|(a, b)| (a - xm) * (b - ym)).sum::<f64>() / x.iter().map(|a| (a - xm) * (a - xm)).sum::<f64>();
+        assert!((f.eta_v.b - slope).abs() < 1e-9 * slope, "{} vs {slope}", f.eta_v.b);
+        assert!(f.rms_log_residual[1] > 1e-4, "the bound costs residual: {:?}", f.rms_log_residual);
     }
 
     /// Samples of exact power forms are fitted back to round-off, with zero residual.
