@@ -54,6 +54,12 @@ for t in 1 2; do
   echo "running sinter dem press, $t thread(s) ..." >&2
   "$SINTER" dem press "$TMP/bench.toml" --threads $t --out "$TMP/ours$t" --json > "$TMP/ours$t.json"
 done
+# What two cores give this very workload now: two single-thread runs side by side. Their summed
+# rate over the single run's bounds what 2 threads can reach on this (shared) machine.
+echo "running two single-thread sinter dem press side by side ..." >&2
+"$SINTER" dem press "$TMP/bench.toml" --threads 1 --out "$TMP/pairA" --json > "$TMP/pairA.json" &
+"$SINTER" dem press "$TMP/bench.toml" --threads 1 --out "$TMP/pairB" --json > "$TMP/pairB.json"
+wait
 
 python3 - "$TMP" $SKIP $MPI2 <<'PY'
 import json, re, sys, os
@@ -79,6 +85,8 @@ for k, (r, z, p, t) in res.items():
     print("%-20s %16.4e %12.3f %18.4f %14.4f" % (k, r, t, z * 1e6, p / 1e6))
 o1, o2 = res["sinter 1 thread"], res["sinter 2 threads"]
 print("sinter 2 threads / 1 thread: %.3f (target >= 1.7)" % (o2[0] / o1[0]))
+pair = sum(json.load(open(os.path.join(tmp, "pair%s.json" % x)))["particle_steps_per_s"] for x in "AB")
+print("two 1-thread runs side by side / one alone: %.3f (what the two cores gave this workload meanwhile)" % (pair / o1[0]))
 if not skip:
     l1 = res["LIGGGHTS 1 rank"]
     print("sinter 1 thread / LIGGGHTS 1 rank: %.3f (target >= 1.5)" % (o1[0] / l1[0]))
