@@ -53,7 +53,7 @@ impl NeighborList {
         sys.wrap_all();
         if self.sort {
             let (nc, _) = self.grid(&sys.bx)?;
-            if nc.iter().all(|&n| n >= 3) {
+            if nc.iter().any(|&n| n >= 3) {
                 let cell = cell_indices(&sys.bx, &sys.x, nc);
                 let order = counting_sort(&cell, nc[0] * nc[1] * nc[2]);
                 sys.permute(&order);
@@ -86,6 +86,11 @@ impl NeighborList {
                 return Err(MdError::Invalid(format!("box length {} along {} must be positive", w[d], "xyz".as_bytes()[d] as char)));
             }
             nc[d] = ((w[d] / rcs).floor() as usize).clamp(1, 1 << 10);
+            // fewer than 3 cells cannot use the ±1 stencil with wrap-around: one cell, and the
+            // neighbours along d come from the periodic images instead
+            if nc[d] < 3 {
+                nc[d] = 1;
+            }
         }
         Ok((nc, rcs))
     }
@@ -96,9 +101,9 @@ impl NeighborList {
         let rcs2 = rcs * rcs;
         let x = &self.x_ref;
         let n = x.len();
-        let cell_mode = nc.iter().all(|&c| c >= 3);
-        // Image table.
-        let nimg: [i32; 3] = if cell_mode { [1; 3] } else { bx.len.map(|l| (rcs / l).ceil() as i32) };
+        // Image table: ±1 along a dimension with a cell stencil, ±ceil(rcs/L) along a dimension
+        // of one cell.
+        let nimg: [i32; 3] = std::array::from_fn(|d| if nc[d] >= 3 { 1 } else { (rcs / bx.len[d]).ceil() as i32 });
         let count = nimg.iter().map(|&m| 2 * m as usize + 1).product::<usize>();
         if count > 255 {
             return Err(MdError::Invalid(format!(
@@ -120,37 +125,42 @@ impl NeighborList {
             ((im[0] + nimg[0]) + w[0] * ((im[1] + nimg[1]) + w[1] * (im[2] + nimg[2]))) as u8
         };
         let shifts: Vec<[f64; 3]> = images.iter().map(|&im| bx.shift(im)).collect();
-        let chunks: Vec<(Vec<u32>, Vec<u32>, Vec<u8>)> = if cell_mode {
-            let cell = cell_indices(&bx, x, nc);
-            let ncell = nc[0] * nc[1] * nc[2];
-            let order = counting_sort(&cell, ncell);
-            let mut cstart = vec![0u32; ncell + 1];
-            for &c in &cell {
-                cstart[c as usize + 1] += 1;
-            }
-            for c in 0..ncell {
-                cstart[c + 1] += cstart[c];
-            }
-            let idx = |c: [usize; 3]| c[0] + nc[0] * (c[1] + nc[1] * c[2]);
-            (0..n.div_ceil(BUILD_CHUNK))
-                .into_par_iter()
-                .map(|ch| {
-                    let (lo, hi) = (ch * BUILD_CHUNK, ((ch + 1) * BUILD_CHUNK).min(n));
-                    let mut cnt = Vec::with_capacity(hi - lo);
-                    let mut js = Vec::new();
-                    let mut ss = Vec::new();
-                    for i in lo..hi {
-                        let before = js.len();
-                        let ci = cell[i] as usize;
-                        let c3 = [ci % nc[0], (ci / nc[0]) % nc[1], ci / (nc[0] * nc[1])];
-                        let xi = x[i];
-                        for dz in -1i32..=1 {
-                            for dy in -1i32..=1 {
-                                for dx in -1i32..=1 {
-                                    let off = [dx, dy, dz];
-                                    let mut cc = [0usize; 3];
-                                    let mut im = [0i32; 3];
-                                    for d in 0..3 {
+        let cell = cell_indices(&bx, x, nc);
+        let ncell = nc[0] * nc[1] * nc[2];
+        let order = counting_sort(&cell, ncell);
+        let mut cstart = vec![0u32; ncell + 1];
+        for &c in &cell {
+            cstart[c as usize + 1] += 1;
+        }
+        for c in 0..ncell {
+            cstart[c + 1] += cstart[c];
+        }
+        let idx = |c: [usize; 3]| c[0] + nc[0] * (c[1] + nc[1] * c[2]);
+        // Per dimension, the (cell offset or image) steps to visit: a stencil dimension steps
+        // over the neighbouring cells (wrapping with image ±1); a one-cell dimension over its
+        // images. Every (i, j, image) within reach is then met once from each side, and the
+        // half list keeps j > i (and, for j = i, the lexicographically positive image).
+        let steps: [Vec<i32>; 3] = std::array::from_fn(|d| (-nimg[d]..=nimg[d]).collect());
+        let chunks: Vec<(Vec<u32>, Vec<u32>, Vec<u8>)> = (0..n.div_ceil(BUILD_CHUNK))
+            .into_par_iter()
+            .map(|ch| {
+                let (lo, hi) = (ch * BUILD_CHUNK, ((ch + 1) * BUILD_CHUNK).min(n));
+                let mut cnt = Vec::with_capacity(hi - lo);
+                let mut js = Vec::new();
+                let mut ss = Vec::new();
+                for i in lo..hi {
+                    let before = js.len();
+                    let ci = cell[i] as usize;
+                    let c3 = [ci % nc[0], (ci / nc[0]) % nc[1], ci / (nc[0] * nc[1])];
+                    let xi = x[i];
+                    for &sz in &steps[2] {
+                        for &sy in &steps[1] {
+                            for &sx in &steps[0] {
+                                let off = [sx, sy, sz];
+                                let mut cc = [0usize; 3];
+                                let mut im = [0i32; 3];
+                                for d in 0..3 {
+                                    if nc[d] >= 3 {
                                         let v = c3[d] as i32 + off[d];
                                         if v < 0 {
                                             cc[d] = (v + nc[d] as i32) as usize;
@@ -161,66 +171,35 @@ impl NeighborList {
                                         } else {
                                             cc[d] = v as usize;
                                         }
-                                    }
-                                    let code = code_of(im);
-                                    let sh = shifts[code as usize];
-                                    let c = idx(cc);
-                                    for &jj in &order[cstart[c] as usize..cstart[c + 1] as usize] {
-                                        let j = jj;
-                                        if j <= i {
-                                            continue;
-                                        }
-                                        let d0 = xi[0] - x[j][0] - sh[0];
-                                        let d1 = xi[1] - x[j][1] - sh[1];
-                                        let d2 = xi[2] - x[j][2] - sh[2];
-                                        if d0 * d0 + d1 * d1 + d2 * d2 < rcs2 {
-                                            js.push(jj as u32);
-                                            ss.push(code);
-                                        }
+                                    } else {
+                                        cc[d] = 0;
+                                        im[d] = off[d];
                                     }
                                 }
-                            }
-                        }
-                        cnt.push((js.len() - before) as u32);
-                    }
-                    (cnt, js, ss)
-                })
-                .collect()
-        } else {
-            (0..n.div_ceil(BUILD_CHUNK))
-                .into_par_iter()
-                .map(|ch| {
-                    let (lo, hi) = (ch * BUILD_CHUNK, ((ch + 1) * BUILD_CHUNK).min(n));
-                    let mut cnt = Vec::new();
-                    let mut js = Vec::new();
-                    let mut ss = Vec::new();
-                    for i in lo..hi {
-                        let before = js.len();
-                        for j in i..n {
-                            for (code, im) in images.iter().enumerate() {
-                                if j == i {
-                                    // Self images: keep the lexicographically positive half.
-                                    let key = (im[2], im[1], im[0]);
-                                    if key <= (0, 0, 0) {
+                                let code = code_of(im);
+                                let sh = shifts[code as usize];
+                                let self_image_kept = (im[2], im[1], im[0]) > (0, 0, 0);
+                                let c = idx(cc);
+                                for &j in &order[cstart[c] as usize..cstart[c + 1] as usize] {
+                                    if j < i || (j == i && !self_image_kept) {
                                         continue;
                                     }
-                                }
-                                let sh = shifts[code];
-                                let d0 = x[i][0] - x[j][0] - sh[0];
-                                let d1 = x[i][1] - x[j][1] - sh[1];
-                                let d2 = x[i][2] - x[j][2] - sh[2];
-                                if d0 * d0 + d1 * d1 + d2 * d2 < rcs2 {
-                                    js.push(j as u32);
-                                    ss.push(code as u8);
+                                    let d0 = xi[0] - x[j][0] - sh[0];
+                                    let d1 = xi[1] - x[j][1] - sh[1];
+                                    let d2 = xi[2] - x[j][2] - sh[2];
+                                    if d0 * d0 + d1 * d1 + d2 * d2 < rcs2 {
+                                        js.push(j as u32);
+                                        ss.push(code);
+                                    }
                                 }
                             }
                         }
-                        cnt.push((js.len() - before) as u32);
                     }
-                    (cnt, js, ss)
-                })
-                .collect()
-        };
+                    cnt.push((js.len() - before) as u32);
+                }
+                (cnt, js, ss)
+            })
+            .collect();
         let total: usize = chunks.iter().map(|c| c.1.len()).sum();
         if total >= u32::MAX as usize {
             return Err(MdError::Invalid(format!("{total} neighbour pairs: more than the list can index")));
@@ -358,5 +337,31 @@ mod tests {
         let mut nl = NeighborList::new(4.95, 1.0);
         nl.build(&mut small).unwrap();
         assert_eq!(nl.pairs(), brute_count(&small, 5.95));
+    }
+
+    /// A slab (a bicrystal's shape): too thin for a cell stencil along x and y, long along z.
+    /// The list must hold exactly the brute-force pairs with their images, each once, j >= i.
+    #[test]
+    fn thin_box_uses_images_and_finds_every_pair() {
+        let mut sys = Lattice::new(LatticeKind::B2, 2.87).build([2, 3, 9], &["Ni".into(), "Al".into()], &[58.71, 26.982]);
+        for (k, x) in sys.x.iter_mut().enumerate() {
+            x[0] += 0.15 * (k as f64).sin();
+            x[2] += 0.15 * (3.0 * k as f64).cos();
+        }
+        let mut nl = NeighborList::new(4.5, 1.0);
+        nl.build(&mut sys).unwrap();
+        assert_eq!(nl.grid(&sys.bx).unwrap().0, [1, 1, 4]);
+        assert_eq!(nl.pairs(), brute_count(&sys, 5.5));
+        let shifts = nl.shift_table(&sys.bx);
+        let mut seen = std::collections::HashSet::new();
+        for i in 0..sys.len() {
+            for k in nl.start[i] as usize..nl.start[i + 1] as usize {
+                let (j, sh) = (nl.j[k] as usize, shifts[nl.s[k] as usize]);
+                assert!(j >= i);
+                let d: [f64; 3] = std::array::from_fn(|a| sys.x[i][a] - sys.x[j][a] - sh[a]);
+                assert!(d.iter().map(|v| v * v).sum::<f64>() < 5.5 * 5.5);
+                assert!(seen.insert((i, j, nl.s[k])), "pair ({i}, {j}) image {} listed twice", nl.s[k]);
+            }
+        }
     }
 }
