@@ -137,32 +137,41 @@ pub struct Collapse {
     pub points: usize,
 }
 
-fn spread_at(runs: &[Vec<ModuliSample>], rho: f64, pick: fn(&ModuliSample) -> f64) -> f64 {
-    let curves: Vec<(Vec<f64>, Vec<f64>)> =
-        runs.iter().map(|r| (r.iter().map(|s| s.relative_density).collect(), r.iter().map(pick).collect())).collect();
-    spread_of_curves(&curves, rho)
-}
-
-/// (max − min)/geometric mean of the curves (x sorted and distinct, y > 0) at x, each
-/// interpolated monotonically in ln y.
-fn spread_of_curves(curves: &[(Vec<f64>, Vec<f64>)], x: f64) -> f64 {
-    let vals: Vec<f64> = curves.iter().map(|(xs, ys)| Pchip::new(xs.clone(), ys.iter().map(|v| v.ln()).collect()).eval(x).exp()).collect();
-    let (lo, hi) = vals.iter().fold((f64::INFINITY, 0f64), |(a, b), &v| (a.min(v), b.max(v)));
-    let gm = (vals.iter().map(|v| v.ln()).sum::<f64>() / vals.len() as f64).exp();
-    (hi - lo) / gm
-}
-
-/// Median and largest spread of the curves at `points` abscissae across their common range, and
-/// that range; None when the ranges do not overlap.
-fn spread_over_common_range(curves: &[(Vec<f64>, Vec<f64>)], points: usize) -> Option<((f64, f64), f64, f64)> {
+/// The range of x that all curves (x sorted) cover.
+fn common_range(curves: &[(Vec<f64>, Vec<f64>)]) -> (f64, f64) {
     let lo = curves.iter().map(|c| c.0[0]).fold(f64::MIN, f64::max);
     let hi = curves.iter().map(|c| c.0[c.0.len() - 1]).fold(f64::MAX, f64::min);
+    (lo, hi)
+}
+
+/// Median and largest spread, (max − min)/geometric mean, of the curves (x sorted and distinct,
+/// y > 0, each interpolated monotonically in ln y) at `points` abscissae across their common
+/// range, and that range; None when the ranges do not overlap.
+fn spread_over_common_range(curves: &[(Vec<f64>, Vec<f64>)], points: usize) -> Option<((f64, f64), f64, f64)> {
+    let (lo, hi) = common_range(curves);
     if hi <= lo || points == 0 {
         return None;
     }
-    let mut v: Vec<f64> = (0..points).map(|k| spread_of_curves(curves, lo + (hi - lo) * (k as f64 + 0.5) / points as f64)).collect();
+    let interp: Vec<Pchip> = curves.iter().map(|(xs, ys)| Pchip::new(xs.clone(), ys.iter().map(|v| v.ln()).collect())).collect();
+    let mut v: Vec<f64> = (0..points)
+        .map(|k| {
+            let x = lo + (hi - lo) * (k as f64 + 0.5) / points as f64;
+            let vals: Vec<f64> = interp.iter().map(|p| p.eval(x).exp()).collect();
+            let (a, b) = vals.iter().fold((f64::INFINITY, 0f64), |(a, b), &v| (a.min(v), b.max(v)));
+            let gm = (vals.iter().map(|v| v.ln()).sum::<f64>() / vals.len() as f64).exp();
+            (b - a) / gm
+        })
+        .collect();
     v.sort_by(f64::total_cmp);
     Some(((lo, hi), v[v.len() / 2], v[v.len() - 1]))
+}
+
+/// The curve y(x) of samples, sorted by x with one sample per distinct x (the first).
+fn curve<T>(samples: &[&T], x: impl Fn(&T) -> f64, y: impl Fn(&T) -> f64) -> (Vec<f64>, Vec<f64>) {
+    let mut v: Vec<&T> = samples.to_vec();
+    v.sort_by(|a, b| x(a).total_cmp(&x(b)));
+    v.dedup_by(|b, a| x(b) - x(a) < 1e-12);
+    (v.iter().map(|s| x(s)).collect(), v.iter().map(|s| y(s)).collect())
 }
 
 /// How well the runs' moduli collapse onto one curve of the mean neck radius a/r instead of the
@@ -190,34 +199,22 @@ pub fn collapse_on_neck(runs: &[Vec<RunSample>], points: usize) -> Option<NeckCo
     let usable: Vec<Vec<&RunSample>> = runs
         .iter()
         .map(|r| {
-            let mut v: Vec<&RunSample> = r
-                .iter()
+            r.iter()
                 .filter(|s| s.neck_radius_over_r > 0.0 && s.eta_s_pa_s.is_some_and(|e| e > 0.0) && s.eta_v_pa_s.is_some_and(|e| e > 0.0))
-                .collect();
-            v.sort_by(|a, b| a.neck_radius_over_r.total_cmp(&b.neck_radius_over_r));
-            v.dedup_by(|b, a| b.neck_radius_over_r - a.neck_radius_over_r < 1e-12);
-            v
+                .collect::<Vec<_>>()
         })
         .filter(|v| v.len() >= 3)
         .collect();
     if usable.len() < 2 {
         return None;
     }
-    let on_neck = |pick: fn(&RunSample) -> f64| -> Vec<(Vec<f64>, Vec<f64>)> {
-        usable.iter().map(|r| (r.iter().map(|s| s.neck_radius_over_r).collect(), r.iter().map(|s| pick(s)).collect())).collect()
+    let neck = |s: &RunSample| s.neck_radius_over_r;
+    let curves = |x: fn(&RunSample) -> f64, y: fn(&RunSample) -> f64| -> Vec<(Vec<f64>, Vec<f64>)> {
+        usable.iter().map(|r| curve(r, x, y)).collect()
     };
-    let (range, vm, vx) = spread_over_common_range(&on_neck(|s| s.eta_v_pa_s.unwrap_or(f64::NAN)), points)?;
-    let (_, sm, sx) = spread_over_common_range(&on_neck(|s| s.eta_s_pa_s.unwrap_or(f64::NAN)), points)?;
-    let on_density: Vec<(Vec<f64>, Vec<f64>)> = usable
-        .iter()
-        .map(|r| {
-            let mut v: Vec<&&RunSample> = r.iter().collect();
-            v.sort_by(|a, b| a.relative_density.total_cmp(&b.relative_density));
-            v.dedup_by(|b, a| b.relative_density - a.relative_density < 1e-12);
-            (v.iter().map(|s| s.relative_density).collect(), v.iter().map(|s| s.neck_radius_over_r).collect())
-        })
-        .collect();
-    let (_, nm, _) = spread_over_common_range(&on_density, points)?;
+    let (range, vm, vx) = spread_over_common_range(&curves(neck, |s| s.eta_v_pa_s.unwrap_or(f64::NAN)), points)?;
+    let (_, sm, sx) = spread_over_common_range(&curves(neck, |s| s.eta_s_pa_s.unwrap_or(f64::NAN)), points)?;
+    let (_, nm, _) = spread_over_common_range(&curves(|s| s.relative_density, neck), points)?;
     Some(NeckCollapse {
         neck_range: range,
         eta_v_spread_median: vm,
@@ -236,18 +233,15 @@ pub fn collapse(runs: &[Vec<ModuliSample>], points: usize) -> Result<Collapse, S
     if runs.len() < 2 || runs.iter().any(|r| r.len() < 2) {
         return Err("the collapse measure needs at least 2 runs with 2 or more samples each".into());
     }
-    let lo = runs.iter().map(|r| r[0].relative_density).fold(f64::MIN, f64::max);
-    let hi = runs.iter().map(|r| r[r.len() - 1].relative_density).fold(f64::MAX, f64::min);
-    if hi <= lo {
-        return Err(format!("the runs' density ranges do not overlap (common range [{lo:.4}, {hi:.4}])"));
-    }
-    let rhos: Vec<f64> = (0..points).map(|k| lo + (hi - lo) * (k as f64 + 0.5) / points as f64).collect();
-    let med = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        (v[v.len() / 2], v[v.len() - 1])
+    let on_density = |pick: fn(&ModuliSample) -> f64| -> Vec<(Vec<f64>, Vec<f64>)> {
+        runs.iter().map(|r| (r.iter().map(|s| s.relative_density).collect(), r.iter().map(pick).collect())).collect()
     };
-    let (sm, sx) = med(rhos.iter().map(|&r| spread_at(runs, r, |s| s.eta_s_pa_s)).collect());
-    let (vm, vx) = med(rhos.iter().map(|&r| spread_at(runs, r, |s| s.eta_v_pa_s)).collect());
+    let eta_s = on_density(|s| s.eta_s_pa_s);
+    let Some(((lo, hi), sm, sx)) = spread_over_common_range(&eta_s, points) else {
+        let (lo, hi) = common_range(&eta_s);
+        return Err(format!("the runs' density ranges do not overlap (common range [{lo:.4}, {hi:.4}])"));
+    };
+    let (_, vm, vx) = spread_over_common_range(&on_density(|s| s.eta_v_pa_s), points).expect("the same densities");
     Ok(Collapse {
         density_range: (lo, hi),
         eta_s_spread_median: sm,
