@@ -6,20 +6,28 @@
 # Prints particle-steps/s of each (LIGGGHTS: its own loop timers; ours: the stepping wall time),
 # the ratios, and the final punch positions.
 #
-#   scripts/bench-dem.sh [--mpi2] [--skip-liggghts]
-# Needs: liggghts (apt-get install -y liggghts), python3, cargo. About 2 minutes on 2 cores.
+#   scripts/bench-dem.sh [--mpi2] [--skip-liggghts] [--reps N]
+# --reps N repeats the LIGGGHTS, 1-thread and 2-thread runs N times, interleaved, and prints the
+# medians of the rates and of the per-repetition ratios (shared machines are noisy: use N >= 3).
+# Needs: liggghts (apt-get install -y liggghts), python3, cargo. About 2 minutes per repetition.
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 SHARED=${SINTERSCALE_SHARED:-$ROOT/../shared}
 REF=$SHARED/reference/dem-liggghts
 MPI2=0
 SKIP=0
-for a in "$@"; do
-  case $a in
+REPS=1
+while [ $# -gt 0 ]; do
+  case $1 in
     --mpi2) MPI2=1 ;;
     --skip-liggghts) SKIP=1 ;;
-    *) echo "unknown option $a (expected --mpi2, --skip-liggghts)" >&2; exit 2 ;;
+    --reps)
+      shift
+      REPS=${1:-}
+      if ! [[ $REPS =~ ^[1-9][0-9]*$ ]]; then echo "--reps: expected a positive integer, got '${REPS}'" >&2; exit 2; fi ;;
+    *) echo "unknown option $1 (expected --mpi2, --skip-liggghts, --reps N)" >&2; exit 2 ;;
   esac
+  shift
 done
 if [ ! -f "$REF/in.bench" ] || [ ! -f "$REF/particles.txt" ]; then
   echo "error: the LIGGGHTS reference is missing at $REF (set SINTERSCALE_SHARED to the shared directory)" >&2
@@ -36,23 +44,26 @@ trap 'rm -rf "$TMP"' EXIT
 # our config, pointed at this shared directory
 sed "s#^file = .*#file = \"$REF/particles.txt\"#" "$ROOT/examples/dem/bench-liggghts.toml" > "$TMP/bench.toml"
 
-run_liggghts() { # $1 = ranks
-  mkdir -p "$TMP/lig$1"
-  cp "$REF"/* "$TMP/lig$1/"
+run_liggghts() { # $1 = ranks, $2 = repetition
+  local d="$TMP/lig$1_$2"
+  mkdir -p "$d"
+  cp "$REF"/* "$d/"
   if [ "$1" = 1 ]; then
-    (cd "$TMP/lig$1" && liggghts -in in.bench -log log.np1 > screen.txt 2>&1)
+    (cd "$d" && liggghts -in in.bench -log log.np1 > screen.txt 2>&1)
   else
-    (cd "$TMP/lig$1" && mpirun --allow-run-as-root -np 2 liggghts -in in.bench -log log.np1 > screen.txt 2>&1)
+    (cd "$d" && mpirun --allow-run-as-root -np 2 liggghts -in in.bench -log log.np1 > screen.txt 2>&1)
   fi
 }
-if [ $SKIP = 0 ]; then
-  echo "running LIGGGHTS (1 rank) ..." >&2
-  run_liggghts 1
-  [ $MPI2 = 1 ] && { echo "running LIGGGHTS (2 ranks) ..." >&2; run_liggghts 2; }
-fi
-for t in 1 2; do
-  echo "running sinter dem press, $t thread(s) ..." >&2
-  "$SINTER" dem press "$TMP/bench.toml" --threads $t --out "$TMP/ours$t" --json > "$TMP/ours$t.json"
+for r in $(seq "$REPS"); do
+  if [ $SKIP = 0 ]; then
+    echo "[$r/$REPS] running LIGGGHTS (1 rank) ..." >&2
+    run_liggghts 1 "$r"
+    if [ $MPI2 = 1 ]; then echo "[$r/$REPS] running LIGGGHTS (2 ranks) ..." >&2; run_liggghts 2 "$r"; fi
+  fi
+  for t in 1 2; do
+    echo "[$r/$REPS] running sinter dem press, $t thread(s) ..." >&2
+    "$SINTER" dem press "$TMP/bench.toml" --threads $t --out "$TMP/ours$t" --json > "$TMP/ours${t}_$r.json"
+  done
 done
 # What two cores give this very workload now: two single-thread runs side by side. Their summed
 # rate over the single run's bounds what 2 threads can reach on this (shared) machine.
@@ -61,9 +72,10 @@ echo "running two single-thread sinter dem press side by side ..." >&2
 "$SINTER" dem press "$TMP/bench.toml" --threads 1 --out "$TMP/pairB" --json > "$TMP/pairB.json"
 wait
 
-python3 - "$TMP" $SKIP $MPI2 <<'PY'
-import json, re, sys, os
-tmp, skip, mpi2 = sys.argv[1], sys.argv[2] == "1", sys.argv[3] == "1"
+python3 - "$TMP" $SKIP $MPI2 "$REPS" <<'PY'
+import json, re, sys, os, statistics
+tmp, skip, mpi2, reps = sys.argv[1], sys.argv[2] == "1", sys.argv[3] == "1", int(sys.argv[4])
+med = statistics.median
 rows = []
 def liggghts(d):
     text = open(os.path.join(d, "log.np1")).read()
@@ -72,26 +84,37 @@ def liggghts(d):
     # last thermo line of the pressing run: step atoms ke c_ztop f1 f2 f3 f7 f8 f9 v_ppunch cpu
     last = [l.split() for l in text.splitlines() if re.match(r"^\s*%d\s+%d\s" % (steps, n), l)][-1]
     return n * steps / t, float(last[9]), float(last[10]), t
-res = {}
+# per code: one tuple (rate, final punch height, final stress, wall) per repetition
+runs = {}
 if not skip:
-    res["LIGGGHTS 1 rank"] = liggghts(os.path.join(tmp, "lig1"))
+    runs["LIGGGHTS 1 rank"] = [liggghts(os.path.join(tmp, "lig1_%d" % r)) for r in range(1, reps + 1)]
     if mpi2:
-        res["LIGGGHTS 2 ranks"] = liggghts(os.path.join(tmp, "lig2"))
+        runs["LIGGGHTS 2 ranks"] = [liggghts(os.path.join(tmp, "lig2_%d" % r)) for r in range(1, reps + 1)]
 for t in (1, 2):
-    s = json.load(open(os.path.join(tmp, "ours%d.json" % t)))
-    res["sinter %d thread%s" % (t, "s" if t > 1 else "")] = (s["particle_steps_per_s"], s["final_punch_height_m"], s["axial_stress_pa"], s["wall_s"])
-print("%-20s %16s %12s %18s %14s" % ("code", "particle-steps/s", "wall [s]", "final punch [um]", "P [MPa]"))
-for k, (r, z, p, t) in res.items():
-    print("%-20s %16.4e %12.3f %18.4f %14.4f" % (k, r, t, z * 1e6, p / 1e6))
-o1, o2 = res["sinter 1 thread"], res["sinter 2 threads"]
-print("sinter 2 threads / 1 thread: %.3f (target >= 1.7)" % (o2[0] / o1[0]))
+    rows = []
+    for r in range(1, reps + 1):
+        s = json.load(open(os.path.join(tmp, "ours%d_%d.json" % (t, r))))
+        rows.append((s["particle_steps_per_s"], s["final_punch_height_m"], s["axial_stress_pa"], s["wall_s"]))
+    runs["sinter %d thread%s" % (t, "s" if t > 1 else "")] = rows
+rate = lambda k: med(x[0] for x in runs[k])
+def ratio(a, b, target):
+    """median of the rates' ratio, and the median of the per-repetition ratios"""
+    per = [x[0] / y[0] for x, y in zip(runs[a], runs[b])]
+    extra = "" if reps == 1 else "; per repetition %s, median %.3f" % (" ".join("%.3f" % p for p in per), med(per))
+    return "%.3f%s%s" % (rate(a) / rate(b), " (target >= %s)" % target if target else "", extra)
+title = "particle-steps/s" if reps == 1 else "median steps/s"
+print("%-20s %16s %12s %18s %14s" % ("code", title, "wall [s]", "final punch [um]", "P [MPa]"))
+for k, rows in runs.items():
+    r, z, p, t = rows[-1]
+    print("%-20s %16.4e %12.3f %18.4f %14.4f" % (k, rate(k), med(x[3] for x in rows), z * 1e6, p / 1e6))
+print("sinter 2 threads / 1 thread: " + ratio("sinter 2 threads", "sinter 1 thread", "1.7"))
 pair = sum(json.load(open(os.path.join(tmp, "pair%s.json" % x)))["particle_steps_per_s"] for x in "AB")
-print("two 1-thread runs side by side / one alone: %.3f (what the two cores gave this workload meanwhile)" % (pair / o1[0]))
+print("two 1-thread runs side by side / one alone (the last): %.3f (what the two cores gave this workload meanwhile)" % (pair / runs["sinter 1 thread"][-1][0]))
 if not skip:
-    l1 = res["LIGGGHTS 1 rank"]
-    print("sinter 1 thread / LIGGGHTS 1 rank: %.3f (target >= 1.5)" % (o1[0] / l1[0]))
-    print("sinter 2 threads / LIGGGHTS 1 rank: %.3f" % (o2[0] / l1[0]))
+    print("sinter 1 thread / LIGGGHTS 1 rank: " + ratio("sinter 1 thread", "LIGGGHTS 1 rank", "1.5"))
+    print("sinter 2 threads / LIGGGHTS 1 rank: " + ratio("sinter 2 threads", "LIGGGHTS 1 rank", None))
     if mpi2:
-        print("sinter 2 threads / LIGGGHTS 2 ranks: %.3f" % (o2[0] / res["LIGGGHTS 2 ranks"][0]))
+        print("sinter 2 threads / LIGGGHTS 2 ranks: " + ratio("sinter 2 threads", "LIGGGHTS 2 ranks", None))
+    o1, l1 = runs["sinter 1 thread"][-1], runs["LIGGGHTS 1 rank"][-1]
     print("final punch height: sinter %.4f um vs LIGGGHTS %.4f um (%+.3f %%, target within 2 %%)" % (o1[1] * 1e6, l1[1] * 1e6, 100 * (o1[1] / l1[1] - 1)))
 PY

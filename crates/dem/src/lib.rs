@@ -21,6 +21,7 @@ pub mod particles;
 pub mod press;
 pub mod sinter;
 pub mod sintering;
+mod team;
 pub mod vtk;
 pub mod walls;
 pub mod world;

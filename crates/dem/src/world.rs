@@ -20,9 +20,11 @@
 use crate::contacts::{ContactStore, PairOut};
 use crate::law::{ContactGeometry, ContactLaw, ContactState, PairView, Partner, StepContext};
 use crate::particles::Particles;
+use crate::team::{Busy, Shares, TeamSync};
 use crate::walls::{Die, WallId, N_WALLS};
 use glam::DVec3;
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 /// Forces of the walls on one particle.
@@ -105,17 +107,42 @@ pub struct World<L: ContactLaw> {
 /// Particles per partial sum of the punch force (fixed, independent of the thread count).
 const PUNCH_BLOCK: usize = 64;
 
-#[derive(Clone, Copy)]
-struct SyncPtr<T>(*mut T);
-unsafe impl<T> Send for SyncPtr<T> {}
-unsafe impl<T> Sync for SyncPtr<T> {}
-impl<T> SyncPtr<T> {
+/// The world, shared by a team's threads (each touches only its ranges between meetings).
+struct WorldPtr<T>(*mut T);
+unsafe impl<T> Send for WorldPtr<T> {}
+unsafe impl<T> Sync for WorldPtr<T> {}
+
+/// A raw view of an array that the stages share between threads; each stage's ranges are
+/// disjoint, and the stages are separated by joins or team meetings.
+struct Shared<T> {
+    ptr: *mut T,
+    len: usize,
+}
+impl<T> Clone for Shared<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for Shared<T> {}
+unsafe impl<T> Send for Shared<T> {}
+unsafe impl<T> Sync for Shared<T> {}
+impl<T> Shared<T> {
+    fn of(v: &mut [T]) -> Self {
+        Shared { ptr: v.as_mut_ptr(), len: v.len() }
+    }
     /// # Safety
     /// `i` in bounds, and no other thread touches element `i` meanwhile.
     #[inline(always)]
     #[allow(clippy::mut_from_ref)]
     unsafe fn at(&self, i: usize) -> &mut T {
-        &mut *self.0.add(i)
+        debug_assert!(i < self.len);
+        &mut *self.ptr.add(i)
+    }
+    /// # Safety
+    /// Nobody writes the array while the slice is alive.
+    #[inline(always)]
+    unsafe fn slice<'a>(&self) -> &'a [T] {
+        std::slice::from_raw_parts(self.ptr, self.len)
     }
 }
 
@@ -139,6 +166,301 @@ fn par_ranges(n: usize, min_chunk: usize, f: impl Fn(std::ops::Range<usize>) + S
         }
     });
 }
+
+/// Everything the pair stage reads and writes, as raw views: one step's pair evaluation.
+struct PairJob<L: ContactLaw> {
+    law: *const L,
+    ctx: StepContext,
+    pos: Shared<DVec3>,
+    vel: Shared<DVec3>,
+    omega: Shared<DVec3>,
+    radius: Shared<f64>,
+    mass: Shared<f64>,
+    material: Shared<u16>,
+    pairs: Shared<[u32; 2]>,
+    state: Shared<L::State>,
+    out: Shared<PairOut>,
+    out2: Shared<PairOut>,
+    live: Shared<u8>,
+    slot: Shared<u32>,
+}
+unsafe impl<L: ContactLaw> Send for PairJob<L> {}
+unsafe impl<L: ContactLaw> Sync for PairJob<L> {}
+
+impl<L: ContactLaw> PairJob<L> {
+    /// Evaluates the pairs `r` into their results.
+    ///
+    /// # Safety
+    /// The views are those of a live world; no other thread evaluates a pair in `r`, and nobody
+    /// writes the particle arrays meanwhile.
+    unsafe fn run(&self, r: std::ops::Range<usize>) {
+        let law = &*self.law;
+        let ctx = self.ctx;
+        let max_gap = law.max_gap();
+        let (pos, rad, pairs, slot) = (self.pos.slice(), self.radius.slice(), self.pairs.slice(), self.slot.slice());
+        let view = PairView {
+            pos,
+            vel: self.vel.slice(),
+            omega: self.omega.slice(),
+            radius: rad,
+            mass: self.mass.slice(),
+            material: self.material.slice(),
+        };
+        let (state, out, out2, live) = (self.state, self.out, self.out2, self.live);
+        // two passes per block: find the interacting pairs without branching on it (the test
+        // is unpredictable), then evaluate only those
+        const B: usize = 128;
+        let mut touch = [0u32; B];
+        let mut ij = [[0u32; 2]; B];
+        let mut st = [L::State::default(); B];
+        let mut po = [PairOut::default(); B];
+        let mut lo = r.start;
+        while lo < r.end {
+            let hi = (lo + B).min(r.end);
+            let mut cnt = 0usize;
+            for k in lo..hi {
+                // indices come from the pair list built for these arrays; k is unique to this range
+                let [i, j] = *pairs.get_unchecked(k);
+                let (i, j) = (i as usize, j as usize);
+                let d = *pos.get_unchecked(j) - *pos.get_unchecked(i);
+                let reach = *rad.get_unchecked(i) + *rad.get_unchecked(j) + max_gap;
+                let t = d.length_squared() < reach * reach;
+                *touch.get_unchecked_mut(cnt) = k as u32;
+                cnt += t as usize;
+                let lv = live.at(k);
+                if *lv != t as u8 {
+                    // the pair starts or stops interacting (rare): keep `out` zero and the
+                    // state fresh while it does not
+                    *lv = t as u8;
+                    if !t {
+                        *out.at(k) = PairOut::default();
+                        *out2.at(*slot.get_unchecked(k) as usize) = PairOut::default();
+                        *state.at(k) = L::State::default();
+                    }
+                }
+            }
+            // the law evaluates the interacting pairs of the block together (batched kernels)
+            for (m, &k) in touch[..cnt].iter().enumerate() {
+                let k = k as usize;
+                *ij.get_unchecked_mut(m) = *pairs.get_unchecked(k);
+                *st.get_unchecked_mut(m) = *state.at(k);
+            }
+            law.eval_pairs(&view, &ij[..cnt], &mut st[..cnt], &mut po[..cnt], &ctx);
+            for (m, &k) in touch[..cnt].iter().enumerate() {
+                let k = k as usize;
+                *state.at(k) = *st.get_unchecked(m);
+                *out.at(k) = *po.get_unchecked(m);
+                *out2.at(*slot.get_unchecked(k) as usize) = *po.get_unchecked(m);
+            }
+            lo = hi;
+        }
+    }
+}
+
+/// Everything the particle stage reads and writes: the fixed-order force sums, the wall
+/// contacts, gravity, and the Verlet kicks and drift of one step.
+struct ParticleJob<L: ContactLaw> {
+    law: *const L,
+    ctx: StepContext,
+    dt: f64,
+    skin2: f64,
+    gscale: DVec3,
+    bottom_z: f64,
+    die_radius: f64,
+    wall_mat: u16,
+    /// Punch face height and velocity.
+    punch: Option<(f64, f64)>,
+    /// Second half-kick of this step (forces of the previous evaluation are valid).
+    do_kick: bool,
+    /// First half-kick and drift of the next step.
+    continue_step: bool,
+    first: Shared<u32>,
+    second_off: Shared<u32>,
+    out: Shared<PairOut>,
+    out2: Shared<PairOut>,
+    pos: Shared<DVec3>,
+    vel: Shared<DVec3>,
+    omega: Shared<DVec3>,
+    force: Shared<DVec3>,
+    torque: Shared<DVec3>,
+    radius: Shared<f64>,
+    mass: Shared<f64>,
+    inv_mass: Shared<f64>,
+    inv_inertia: Shared<f64>,
+    material: Shared<u16>,
+    punch_blocks: Shared<f64>,
+    wall_state: Shared<L::State>,
+    wall_out: Shared<WallOut>,
+    ref_pos: Shared<DVec3>,
+}
+unsafe impl<L: ContactLaw> Send for ParticleJob<L> {}
+unsafe impl<L: ContactLaw> Sync for ParticleJob<L> {}
+
+impl<L: ContactLaw> ParticleJob<L> {
+    /// Accumulates and integrates the particles `r` (whose start is a multiple of
+    /// `PUNCH_BLOCK`); true when one of them moved more than skin/2 since the last build.
+    ///
+    /// # Safety
+    /// The views are those of a live world; no other thread works on a particle in `r`, and
+    /// nobody writes the pair results meanwhile.
+    unsafe fn run(&self, r: std::ops::Range<usize>) -> bool {
+        let law = &*self.law;
+        let ctx = self.ctx;
+        let max_gap = law.max_gap();
+        let (dt, half, skin2, gscale) = (self.dt, 0.5 * self.dt, self.skin2, self.gscale);
+        let (zb, rc, wall_mat, punch) = (self.bottom_z, self.die_radius, self.wall_mat, self.punch);
+        let (first, second_off, out, out2) = (self.first.slice(), self.second_off.slice(), self.out.slice(), self.out2.slice());
+        let (rad, mass, im, ii, mat) =
+            (self.radius.slice(), self.mass.slice(), self.inv_mass.slice(), self.inv_inertia.slice(), self.material.slice());
+        let refp = self.ref_pos.slice();
+        let (pos, vel, om, force, torque) = (self.pos, self.vel, self.omega, self.force, self.torque);
+        let (pblocks, wstate, wout) = (self.punch_blocks, self.wall_state, self.wall_out);
+        let mut far = false;
+        let end = r.end;
+        let mut psum = 0.0;
+        for i in r {
+            let ri = *rad.get_unchecked(i);
+            let mi = *mass.get_unchecked(i);
+            // two independent chains (pairs as first, pairs as second member), each in
+            // increasing pair order, then combined: a fixed order for any thread count
+            let (mut f1, mut t1, mut f2, mut t2) = (DVec3::ZERO, DVec3::ZERO, DVec3::ZERO, DVec3::ZERO);
+            for k in *first.get_unchecked(i)..*first.get_unchecked(i + 1) {
+                let o = out.get_unchecked(k as usize);
+                f1 += o.f;
+                t1 += (ri - o.h) * o.c;
+            }
+            for m in *second_off.get_unchecked(i)..*second_off.get_unchecked(i + 1) {
+                let o = out2.get_unchecked(m as usize);
+                f2 -= o.f;
+                t2 += (ri - o.h) * o.c;
+            }
+            let mut f = mi * gscale + (f1 + f2);
+            let mut t = t1 + t2;
+            // walls
+            let x = *pos.at(i);
+            let v = *vel.at(i);
+            let w = *om.at(i);
+            let mut wo = WallOut::default();
+            let wall = |id: WallId, u: f64, nrm: DVec3, vw: DVec3, f: &mut DVec3, t: &mut DVec3| -> DVec3 {
+                let arm = ri - u;
+                let g = ContactGeometry {
+                    overlap: u,
+                    normal: nrm,
+                    v_rel: v + (arm * w).cross(nrm) - vw,
+                    r_eff: ri,
+                    m_eff: mi,
+                    r_i: ri,
+                    r_j: f64::INFINITY,
+                    mat_i: *mat.get_unchecked(i),
+                    mat_j: wall_mat,
+                    partner: Partner::Wall(id),
+                };
+                let cf = law.force(&g, wstate.at(N_WALLS * i + id as usize), &ctx);
+                let fi = cf.on_i(nrm);
+                *f += fi;
+                *t += arm * nrm.cross(cf.tangential);
+                fi
+            };
+            let reset = |id: WallId| {
+                let s = wstate.at(N_WALLS * i + id as usize);
+                if !s.is_fresh() {
+                    *s = L::State::default();
+                }
+            };
+            // bottom plate
+            let u = ri - (x.z - zb);
+            if u > -max_gap {
+                wo.bottom = wall(WallId::Bottom, u, DVec3::NEG_Z, DVec3::ZERO, &mut f, &mut t);
+                wo.touching |= 1;
+            } else {
+                reset(WallId::Bottom);
+            }
+            // die wall
+            let rho2 = x.x * x.x + x.y * x.y;
+            let inner = rc - ri - max_gap;
+            if inner <= 0.0 || rho2 > inner * inner {
+                let rho = rho2.sqrt();
+                let u = ri + rho - rc;
+                if u > -max_gap && rho > 0.0 {
+                    let nrm = DVec3::new(x.x / rho, x.y / rho, 0.0);
+                    let fw = wall(WallId::Cylinder, u, nrm, DVec3::ZERO, &mut f, &mut t);
+                    wo.cylinder = fw;
+                    wo.cylinder_normal = -fw.dot(nrm);
+                    wo.touching |= 2;
+                } else {
+                    reset(WallId::Cylinder);
+                }
+            } else {
+                reset(WallId::Cylinder);
+            }
+            // punch
+            match punch {
+                Some((zp, vp)) => {
+                    let u = ri - (zp - x.z);
+                    if u > -max_gap {
+                        wo.punch = wall(WallId::Punch, u, DVec3::Z, DVec3::new(0.0, 0.0, vp), &mut f, &mut t);
+                        wo.touching |= 4;
+                    } else {
+                        reset(WallId::Punch);
+                    }
+                }
+                None => reset(WallId::Punch),
+            }
+            psum += wo.punch.z;
+            if (i + 1) % PUNCH_BLOCK == 0 || i + 1 == end {
+                *pblocks.at(i / PUNCH_BLOCK) = psum;
+                psum = 0.0;
+            }
+            *wout.at(i) = wo;
+            *force.at(i) = f;
+            *torque.at(i) = t;
+            let (imi, iii) = (*im.get_unchecked(i), *ii.get_unchecked(i));
+            if self.do_kick {
+                // second half-kick of this step
+                *vel.at(i) += half * imi * f;
+                *om.at(i) += half * iii * t;
+            }
+            if self.continue_step {
+                // first half-kick and drift of the next step
+                let v = vel.at(i);
+                *v += half * imi * f;
+                *om.at(i) += half * iii * t;
+                let x = pos.at(i);
+                *x += dt * *v;
+                far |= (*x - *refp.get_unchecked(i)).length_squared() > skin2;
+            }
+        }
+        far
+    }
+}
+
+/// Steps of fewer particles than this per thread, or runs of fewer steps, go through the
+/// pool's parallel loops instead of a team (a team's start costs tens of microseconds).
+const TEAM_MIN_PARTICLES_PER_THREAD: usize = 2 * PUNCH_BLOCK;
+const TEAM_MIN_STEPS: u64 = 64;
+/// Steps between two adaptations of the members' shares.
+const BALANCE_WINDOW: u64 = 16;
+
+/// The jobs of one step, published by the team leader for the other members.
+struct StepJobs<L: ContactLaw> {
+    pairs: PairJob<L>,
+    particles: ParticleJob<L>,
+    /// Each member's pair range and particle range, `members + 1` bounds each.
+    pair_splits: Vec<usize>,
+    particle_splits: Vec<usize>,
+    /// The run is over: members leave.
+    stop: bool,
+}
+
+/// What the team shares: the meeting point, the current step's jobs, the skin alarm.
+struct TeamState<L: ContactLaw> {
+    sync: TeamSync,
+    jobs: std::cell::UnsafeCell<Option<StepJobs<L>>>,
+    moved: AtomicBool,
+    /// Each member's busy time per stage since the last rebalance.
+    busy: Vec<Busy>,
+}
+unsafe impl<L: ContactLaw> Sync for TeamState<L> {}
 
 impl<L: ContactLaw> World<L> {
     /// A world; `params.mass_scale` must be positive and finite (input checks say so to the user).
@@ -215,7 +537,8 @@ impl<L: ContactLaw> World<L> {
     }
 
     /// Advances `nsteps` steps. Before and after, positions, velocities and forces refer to the
-    /// same time; `run(a)` then `run(b)` gives bit-for-bit the state of `run(a + b)`.
+    /// same time; `run(a)` then `run(b)` gives bit-for-bit the state of `run(a + b)`, and the
+    /// state does not depend on the number of threads.
     pub fn run(&mut self, nsteps: u64) {
         if nsteps == 0 {
             return;
@@ -227,16 +550,13 @@ impl<L: ContactLaw> World<L> {
         let t0 = Instant::now();
         self.first_kick_drift();
         self.times.integrate += t0.elapsed();
+        let threads = rayon::current_num_threads();
+        if threads > 1 && nsteps >= TEAM_MIN_STEPS && self.particles.len() >= threads * TEAM_MIN_PARTICLES_PER_THREAD {
+            self.run_team(nsteps, threads);
+            return;
+        }
         for s in 0..nsteps {
-            let t0 = Instant::now();
-            self.advance_punch();
-            let t1 = Instant::now();
-            self.times.punch += t1 - t0;
-            self.time += self.params.dt;
-            self.step += 1;
-            if self.needs_rebuild {
-                self.rebuild();
-            }
+            self.begin_step();
             let t2 = Instant::now();
             self.pair_stage();
             let t3 = Instant::now();
@@ -245,6 +565,127 @@ impl<L: ContactLaw> World<L> {
             self.measure_punch();
             self.times.particles += t3.elapsed();
         }
+    }
+
+    /// The serial start of a step: punch control and motion, the clock, a pending rebuild.
+    fn begin_step(&mut self) {
+        let t0 = Instant::now();
+        self.advance_punch();
+        self.times.punch += t0.elapsed();
+        self.time += self.params.dt;
+        self.step += 1;
+        if self.needs_rebuild {
+            self.rebuild();
+        }
+    }
+
+    /// `run` with a team of `members` threads (this one and `members − 1` scoped threads) that
+    /// keeps the same pair and particle ranges step after step. The numbers are those of the
+    /// single-thread loop: every result is written by one thread into its own slot and every sum
+    /// keeps its fixed order.
+    fn run_team(&mut self, nsteps: u64, members: usize) {
+        let team = TeamState::<L> {
+            sync: TeamSync::new(members),
+            jobs: std::cell::UnsafeCell::new(None),
+            moved: AtomicBool::new(false),
+            busy: (0..members).map(|_| Busy::default()).collect(),
+        };
+        let world = WorldPtr(self as *mut Self);
+        let team = &team;
+        // a member's body; a panic anywhere poisons the team so that nobody spins forever
+        let guarded = |body: &dyn Fn()| {
+            if let Err(e) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(body)) {
+                team.sync.poison();
+                std::panic::resume_unwind(e);
+            }
+        };
+        // the leader: serial work between the meetings, the balance, its own share of each stage
+        let lead = || {
+            let (mut pair_shares, mut particle_shares) = (Shares::even(members), Shares::even(members));
+            let mut s = 0u64;
+            let mut t_particles = Instant::now();
+            let mut t_pairs = Duration::ZERO;
+            loop {
+                // SAFETY: the other members wait in `arrive` while the leader holds the world
+                let stop = team.sync.lead(|| unsafe {
+                    let w = &mut *world.0;
+                    if s > 0 {
+                        w.measure_punch();
+                        if team.moved.swap(false, Ordering::Relaxed) {
+                            w.needs_rebuild = true;
+                        }
+                        w.times.particles += t_particles.elapsed();
+                    }
+                    w.times.pairs += std::mem::take(&mut t_pairs);
+                    let slot = &mut *team.jobs.get();
+                    if s == nsteps {
+                        if let Some(j) = slot.as_mut() {
+                            j.stop = true;
+                        }
+                        return true;
+                    }
+                    let rebalance = s > 0 && s.is_multiple_of(BALANCE_WINDOW);
+                    if rebalance {
+                        let busy = |f: fn(&Busy) -> &AtomicU64| -> Vec<f64> { team.busy.iter().map(|b| Busy::take(f(b))).collect() };
+                        pair_shares.adapt(&busy(|b| &b.pairs));
+                        particle_shares.adapt(&busy(|b| &b.particles));
+                    }
+                    let new_bounds = rebalance || w.needs_rebuild || slot.is_none();
+                    w.begin_step();
+                    let pairs = w.pair_job();
+                    let particles = w.particle_job(s + 1 < nsteps);
+                    let (pair_splits, particle_splits) = match slot.take() {
+                        Some(j) if !new_bounds => (j.pair_splits, j.particle_splits),
+                        _ => (pair_shares.bounds(w.contacts.len(), 1), particle_shares.bounds(w.particles.len(), PUNCH_BLOCK)),
+                    };
+                    *slot = Some(StepJobs { pairs, particles, pair_splits, particle_splits, stop: false });
+                    false
+                });
+                if stop {
+                    return;
+                }
+                // SAFETY: the jobs stay as published until the next `lead`
+                let jobs = unsafe { (*team.jobs.get()).as_ref().unwrap() };
+                let t2 = Instant::now();
+                unsafe { jobs.pairs.run(jobs.pair_splits[0]..jobs.pair_splits[1]) };
+                Busy::add(&team.busy[0].pairs, t2);
+                team.sync.lead(|| ());
+                let t3 = Instant::now();
+                t_pairs += t3 - t2;
+                if unsafe { jobs.particles.run(jobs.particle_splits[0]..jobs.particle_splits[1]) } {
+                    team.moved.store(true, Ordering::Relaxed);
+                }
+                Busy::add(&team.busy[0].particles, t3);
+                t_particles = t3;
+                s += 1;
+            }
+        };
+        // a member other than the leader
+        let member = |m: usize| loop {
+            team.sync.arrive();
+            // SAFETY: published by the leader before it released the team
+            let jobs = unsafe { (*team.jobs.get()).as_ref().unwrap() };
+            if jobs.stop {
+                return;
+            }
+            let t = Instant::now();
+            unsafe { jobs.pairs.run(jobs.pair_splits[m]..jobs.pair_splits[m + 1]) };
+            Busy::add(&team.busy[m].pairs, t);
+            team.sync.arrive();
+            let t = Instant::now();
+            if unsafe { jobs.particles.run(jobs.particle_splits[m]..jobs.particle_splits[m + 1]) } {
+                team.moved.store(true, Ordering::Relaxed);
+            }
+            Busy::add(&team.busy[m].particles, t);
+        };
+        std::thread::scope(|scope| {
+            for m in 1..members {
+                let member = &member;
+                let guarded = &guarded;
+                scope.spawn(move || guarded(&|| member(m)));
+            }
+            guarded(&lead);
+        });
     }
 
     fn advance_punch(&mut self) {
@@ -272,12 +713,12 @@ impl<L: ContactLaw> World<L> {
         let skin2 = 0.25 * self.params.skin * self.params.skin;
         let n = self.particles.len();
         let p = &mut self.particles;
-        let pos = SyncPtr(p.pos.as_mut_ptr());
-        let vel = SyncPtr(p.vel.as_mut_ptr());
-        let om = SyncPtr(p.omega.as_mut_ptr());
+        let pos = Shared::of(&mut p.pos);
+        let vel = Shared::of(&mut p.vel);
+        let om = Shared::of(&mut p.omega);
         let (force, torque, im, ii) = (&p.force, &p.torque, &p.inv_mass, &p.inv_inertia);
         let refp = &self.ref_pos;
-        let moved = std::sync::atomic::AtomicBool::new(false);
+        let moved = AtomicBool::new(false);
         par_ranges(n, 256, |r| {
             let mut far = false;
             for i in r {
@@ -292,7 +733,7 @@ impl<L: ContactLaw> World<L> {
                 }
             }
             if far {
-                moved.store(true, std::sync::atomic::Ordering::Relaxed);
+                moved.store(true, Ordering::Relaxed);
             }
         });
         if moved.into_inner() {
@@ -300,232 +741,85 @@ impl<L: ContactLaw> World<L> {
         }
     }
 
-    fn pair_stage(&mut self) {
+    fn pair_job(&mut self) -> PairJob<L> {
         let ctx = self.context();
-        let law = &self.law;
-        let max_gap = law.max_gap();
-        let p = &self.particles;
-        let (pos, vel, om, rad, mass, mat) = (&p.pos[..], &p.vel[..], &p.omega[..], &p.radius[..], &p.mass[..], &p.material[..]);
-        let view = PairView { pos, vel, omega: om, radius: rad, mass, material: mat };
+        let p = &mut self.particles;
         let c = &mut self.contacts;
-        let pairs = &c.pairs[..];
-        let state = SyncPtr(c.state.as_mut_ptr());
-        let out = SyncPtr(c.out.as_mut_ptr());
-        let live = SyncPtr(c.live.as_mut_ptr());
-        let out2 = SyncPtr(c.out2.as_mut_ptr());
-        let slot = &c.second_slot[..];
-        par_ranges(pairs.len(), 512, |r| {
-            // two passes per block: find the interacting pairs without branching on it (the test
-            // is unpredictable), then evaluate only those
-            const B: usize = 128;
-            let mut touch = [0u32; B];
-            let mut ij = [[0u32; 2]; B];
-            let mut st = [L::State::default(); B];
-            let mut po = [PairOut::default(); B];
-            let mut lo = r.start;
-            while lo < r.end {
-                let hi = (lo + B).min(r.end);
-                let mut cnt = 0usize;
-                for k in lo..hi {
-                    // SAFETY: indices come from the pair list built for these arrays; k is unique to this range
-                    unsafe {
-                        let [i, j] = *pairs.get_unchecked(k);
-                        let (i, j) = (i as usize, j as usize);
-                        let d = *pos.get_unchecked(j) - *pos.get_unchecked(i);
-                        let reach = *rad.get_unchecked(i) + *rad.get_unchecked(j) + max_gap;
-                        let t = d.length_squared() < reach * reach;
-                        *touch.get_unchecked_mut(cnt) = k as u32;
-                        cnt += t as usize;
-                        let lv = live.at(k);
-                        if *lv != t as u8 {
-                            // the pair starts or stops interacting (rare): keep `out` zero and the
-                            // state fresh while it does not
-                            *lv = t as u8;
-                            if !t {
-                                *out.at(k) = PairOut::default();
-                                *out2.at(*slot.get_unchecked(k) as usize) = PairOut::default();
-                                *state.at(k) = L::State::default();
-                            }
-                        }
-                    }
-                }
-                // the law evaluates the interacting pairs of the block together (batched kernels)
-                // SAFETY: k is unique to this range; the arrays are indexed by the pair list
-                unsafe {
-                    for (m, &k) in touch[..cnt].iter().enumerate() {
-                        let k = k as usize;
-                        *ij.get_unchecked_mut(m) = *pairs.get_unchecked(k);
-                        *st.get_unchecked_mut(m) = *state.at(k);
-                    }
-                }
-                law.eval_pairs(&view, &ij[..cnt], &mut st[..cnt], &mut po[..cnt], &ctx);
-                // SAFETY: as above
-                unsafe {
-                    for (m, &k) in touch[..cnt].iter().enumerate() {
-                        let k = k as usize;
-                        *state.at(k) = *st.get_unchecked(m);
-                        *out.at(k) = *po.get_unchecked(m);
-                        *out2.at(*slot.get_unchecked(k) as usize) = *po.get_unchecked(m);
-                    }
-                }
-                lo = hi;
-            }
-        });
+        PairJob {
+            law: &self.law,
+            ctx,
+            pos: Shared::of(&mut p.pos),
+            vel: Shared::of(&mut p.vel),
+            omega: Shared::of(&mut p.omega),
+            radius: Shared::of(&mut p.radius),
+            mass: Shared::of(&mut p.mass),
+            material: Shared::of(&mut p.material),
+            pairs: Shared::of(&mut c.pairs),
+            state: Shared::of(&mut c.state),
+            out: Shared::of(&mut c.out),
+            out2: Shared::of(&mut c.out2),
+            live: Shared::of(&mut c.live),
+            slot: Shared::of(&mut c.second_slot),
+        }
+    }
+
+    fn particle_job(&mut self, continue_step: bool) -> ParticleJob<L> {
+        let ctx = self.context();
+        let n = self.particles.len();
+        self.punch_blocks.resize(n.div_ceil(PUNCH_BLOCK), 0.0);
+        let p = &mut self.particles;
+        let c = &mut self.contacts;
+        ParticleJob {
+            law: &self.law,
+            ctx,
+            dt: self.params.dt,
+            skin2: 0.25 * self.params.skin * self.params.skin,
+            gscale: self.params.gravity / self.params.mass_scale,
+            bottom_z: self.die.bottom_z,
+            die_radius: self.die.radius,
+            wall_mat: self.die.material,
+            punch: self.die.punch.as_ref().map(|p| (p.z, p.v)),
+            // inside `run` (forces valid from the previous step) the second half-kick completes
+            // the step; `compute_forces` alone only evaluates forces
+            do_kick: self.forces_valid,
+            continue_step,
+            first: Shared::of(&mut c.first),
+            second_off: Shared::of(&mut c.second_off),
+            out: Shared::of(&mut c.out),
+            out2: Shared::of(&mut c.out2),
+            pos: Shared::of(&mut p.pos),
+            vel: Shared::of(&mut p.vel),
+            omega: Shared::of(&mut p.omega),
+            force: Shared::of(&mut p.force),
+            torque: Shared::of(&mut p.torque),
+            radius: Shared::of(&mut p.radius),
+            mass: Shared::of(&mut p.mass),
+            inv_mass: Shared::of(&mut p.inv_mass),
+            inv_inertia: Shared::of(&mut p.inv_inertia),
+            material: Shared::of(&mut p.material),
+            punch_blocks: Shared::of(&mut self.punch_blocks),
+            wall_state: Shared::of(&mut self.wall_state),
+            wall_out: Shared::of(&mut self.wall_out),
+            ref_pos: Shared::of(&mut self.ref_pos),
+        }
+    }
+
+    fn pair_stage(&mut self) {
+        let job = self.pair_job();
+        // SAFETY: the ranges are disjoint; the particle arrays are not written meanwhile
+        par_ranges(self.contacts.len(), 512, |r| unsafe { job.run(r) });
     }
 
     /// Accumulates forces, wall contacts and gravity; then the second half-kick, and when
     /// `continue_step`, the first half-kick and drift of the next step.
     fn particle_stage(&mut self, continue_step: bool) {
-        let ctx = self.context();
-        let dt = self.params.dt;
-        let half = 0.5 * dt;
-        let skin2 = 0.25 * self.params.skin * self.params.skin;
-        let gscale = self.params.gravity / self.params.mass_scale;
-        let law = &self.law;
-        let max_gap = law.max_gap();
-        let die = &self.die;
-        let (zb, rc, wall_mat) = (die.bottom_z, die.radius, die.material);
-        let punch = die.punch.as_ref().map(|p| (p.z, p.v));
-        let n = self.particles.len();
-        let c = &self.contacts;
-        let (first, second_off, out, out2) = (&c.first[..], &c.second_off[..], &c.out[..], &c.out2[..]);
-        let p = &mut self.particles;
-        let pos = SyncPtr(p.pos.as_mut_ptr());
-        let vel = SyncPtr(p.vel.as_mut_ptr());
-        let om = SyncPtr(p.omega.as_mut_ptr());
-        let force = SyncPtr(p.force.as_mut_ptr());
-        let torque = SyncPtr(p.torque.as_mut_ptr());
-        let (rad, mass, im, ii, mat) = (&p.radius[..], &p.mass[..], &p.inv_mass[..], &p.inv_inertia[..], &p.material[..]);
-        self.punch_blocks.resize(n.div_ceil(PUNCH_BLOCK), 0.0);
-        let pblocks = SyncPtr(self.punch_blocks.as_mut_ptr());
-        let wstate = SyncPtr(self.wall_state.as_mut_ptr());
-        let wout = SyncPtr(self.wall_out.as_mut_ptr());
-        let refp = &self.ref_pos[..];
-        let moved = std::sync::atomic::AtomicBool::new(false);
-        // inside `run` (forces valid from the previous step) the second half-kick completes the step;
-        // `compute_forces` alone only evaluates forces
-        let do_kick = self.forces_valid;
-        par_ranges(n, 128, |r| {
-            let mut far = false;
-            let end = r.end;
-            let mut psum = 0.0;
-            for i in r {
-                // SAFETY: particle i is visited by exactly one range; pair data is read-only here
-                unsafe {
-                    let ri = *rad.get_unchecked(i);
-                    let mi = *mass.get_unchecked(i);
-                    // two independent chains (pairs as first, pairs as second member), each in
-                    // increasing pair order, then combined: a fixed order for any thread count
-                    let (mut f1, mut t1, mut f2, mut t2) = (DVec3::ZERO, DVec3::ZERO, DVec3::ZERO, DVec3::ZERO);
-                    for k in *first.get_unchecked(i)..*first.get_unchecked(i + 1) {
-                        let o = out.get_unchecked(k as usize);
-                        f1 += o.f;
-                        t1 += (ri - o.h) * o.c;
-                    }
-                    for m in *second_off.get_unchecked(i)..*second_off.get_unchecked(i + 1) {
-                        let o = out2.get_unchecked(m as usize);
-                        f2 -= o.f;
-                        t2 += (ri - o.h) * o.c;
-                    }
-                    let mut f = mi * gscale + (f1 + f2);
-                    let mut t = t1 + t2;
-                    // walls
-                    let x = *pos.at(i);
-                    let v = *vel.at(i);
-                    let w = *om.at(i);
-                    let mut wo = WallOut::default();
-                    let wall = |id: WallId, u: f64, nrm: DVec3, vw: DVec3, f: &mut DVec3, t: &mut DVec3| -> DVec3 {
-                        let arm = ri - u;
-                        let g = ContactGeometry {
-                            overlap: u,
-                            normal: nrm,
-                            v_rel: v + (arm * w).cross(nrm) - vw,
-                            r_eff: ri,
-                            m_eff: mi,
-                            r_i: ri,
-                            r_j: f64::INFINITY,
-                            mat_i: *mat.get_unchecked(i),
-                            mat_j: wall_mat,
-                            partner: Partner::Wall(id),
-                        };
-                        let cf = law.force(&g, wstate.at(N_WALLS * i + id as usize), &ctx);
-                        let fi = cf.on_i(nrm);
-                        *f += fi;
-                        *t += arm * nrm.cross(cf.tangential);
-                        fi
-                    };
-                    let reset = |id: WallId| {
-                        let s = wstate.at(N_WALLS * i + id as usize);
-                        if !s.is_fresh() {
-                            *s = L::State::default();
-                        }
-                    };
-                    // bottom plate
-                    let u = ri - (x.z - zb);
-                    if u > -max_gap {
-                        wo.bottom = wall(WallId::Bottom, u, DVec3::NEG_Z, DVec3::ZERO, &mut f, &mut t);
-                        wo.touching |= 1;
-                    } else {
-                        reset(WallId::Bottom);
-                    }
-                    // die wall
-                    let rho2 = x.x * x.x + x.y * x.y;
-                    let inner = rc - ri - max_gap;
-                    if inner <= 0.0 || rho2 > inner * inner {
-                        let rho = rho2.sqrt();
-                        let u = ri + rho - rc;
-                        if u > -max_gap && rho > 0.0 {
-                            let nrm = DVec3::new(x.x / rho, x.y / rho, 0.0);
-                            let fw = wall(WallId::Cylinder, u, nrm, DVec3::ZERO, &mut f, &mut t);
-                            wo.cylinder = fw;
-                            wo.cylinder_normal = -fw.dot(nrm);
-                            wo.touching |= 2;
-                        } else {
-                            reset(WallId::Cylinder);
-                        }
-                    } else {
-                        reset(WallId::Cylinder);
-                    }
-                    // punch
-                    match punch {
-                        Some((zp, vp)) => {
-                            let u = ri - (zp - x.z);
-                            if u > -max_gap {
-                                wo.punch = wall(WallId::Punch, u, DVec3::Z, DVec3::new(0.0, 0.0, vp), &mut f, &mut t);
-                                wo.touching |= 4;
-                            } else {
-                                reset(WallId::Punch);
-                            }
-                        }
-                        None => reset(WallId::Punch),
-                    }
-                    psum += wo.punch.z;
-                    if (i + 1) % PUNCH_BLOCK == 0 || i + 1 == end {
-                        *pblocks.at(i / PUNCH_BLOCK) = psum;
-                        psum = 0.0;
-                    }
-                    *wout.at(i) = wo;
-                    *force.at(i) = f;
-                    *torque.at(i) = t;
-                    let (imi, iii) = (*im.get_unchecked(i), *ii.get_unchecked(i));
-                    if do_kick {
-                        // second half-kick of this step
-                        *vel.at(i) += half * imi * f;
-                        *om.at(i) += half * iii * t;
-                    }
-                    if continue_step {
-                        // first half-kick and drift of the next step
-                        let v = vel.at(i);
-                        *v += half * imi * f;
-                        *om.at(i) += half * iii * t;
-                        let x = pos.at(i);
-                        *x += dt * *v;
-                        far |= (*x - *refp.get_unchecked(i)).length_squared() > skin2;
-                    }
-                }
-            }
-            if far {
-                moved.store(true, std::sync::atomic::Ordering::Relaxed);
+        let job = self.particle_job(continue_step);
+        let moved = AtomicBool::new(false);
+        // SAFETY: the ranges are disjoint and start at multiples of PUNCH_BLOCK; the pair results
+        // are not written meanwhile
+        par_ranges(self.particles.len(), 128, |r| {
+            if unsafe { job.run(r) } {
+                moved.store(true, Ordering::Relaxed);
             }
         });
         if moved.into_inner() {
