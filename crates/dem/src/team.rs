@@ -10,8 +10,8 @@
 
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 
-/// Spins before a waiting thread starts yielding its core (a stage lasts ~10–100 µs; a partner
-/// descheduled by the OS must be able to run).
+/// Spins (a few ns each) before a waiting thread starts yielding its core (a stage lasts
+/// ~10–100 µs; a partner descheduled by the OS must be able to run).
 const SPINS_BEFORE_YIELD: u32 = 1 << 14;
 
 /// Meeting point of a team: the leader (thread 0) waits until every other member has arrived,
@@ -41,8 +41,9 @@ impl TeamSync {
                 panic!("another thread of the DEM team panicked");
             }
             if spins < SPINS_BEFORE_YIELD {
+                // no `spin_loop` hint: under a hypervisor a loop of PAUSE instructions makes the
+                // host take the virtual CPU away (pause-loop exiting), for far longer than a wait
                 spins += 1;
-                std::hint::spin_loop();
             } else {
                 std::thread::yield_now();
             }
@@ -67,9 +68,9 @@ impl TeamSync {
 }
 
 /// How a stage's items are shared among the members: fractions adapted to the members' measured
-/// speed on their shares, so that they reach the next meeting together although the cost per item
-/// varies in space (touching and free pairs, particles at walls) and a core may be slowed by other
-/// work. Where the bounds fall does not change any number, only who computes it.
+/// speed, so that they reach the next meeting together although the cost per item varies in
+/// space (touching and free pairs, particles at walls). Where the bounds fall does not change any
+/// number, only who computes it.
 pub(crate) struct Shares {
     share: Vec<f64>,
 }
@@ -82,28 +83,28 @@ impl Shares {
         Shares { share: vec![1.0 / members as f64; members] }
     }
 
-    /// Bounds of each member's range of 0..n (`members + 1` values), multiples of `align` except n.
-    pub(crate) fn bounds(&self, n: usize, align: usize) -> Vec<usize> {
+    /// Bounds of each member's range of 0..n (`members + 1` values).
+    pub(crate) fn bounds(&self, n: usize) -> Vec<usize> {
         let mut b = Vec::with_capacity(self.share.len() + 1);
         b.push(0);
         let mut acc = 0.0;
         for s in &self.share[..self.share.len() - 1] {
             acc += s;
-            let x = ((acc * n as f64 / align as f64).round() as usize * align).min(n);
+            let x = ((acc * n as f64).round() as usize).min(n);
             b.push(x.max(*b.last().unwrap()));
         }
         b.push(n);
         b
     }
 
-    /// New shares from the members' busy times on their current shares over a window: each
-    /// member's speed is share/busy, the new shares are proportional to the speeds, and the step
-    /// is damped by half against timing noise.
-    pub(crate) fn adapt(&mut self, busy: &[f64]) {
-        if !busy.iter().all(|&t| t > 0.0 && t.is_finite()) {
+    /// New shares from what each member did over a window (items, busy time): each member's
+    /// speed is items/busy, the new shares are proportional to the speeds, and the step is damped
+    /// by half against timing noise. A member that measured nothing leaves the shares as they are.
+    pub(crate) fn adapt(&mut self, done: &[(f64, f64)]) {
+        if !done.iter().all(|&(n, t)| n > 0.0 && t > 0.0 && t.is_finite()) {
             return;
         }
-        let speed: Vec<f64> = self.share.iter().zip(busy).map(|(s, t)| s / t).collect();
+        let speed: Vec<f64> = done.iter().map(|(n, t)| n / t).collect();
         let total: f64 = speed.iter().sum();
         let floor = MIN_SHARE / self.share.len() as f64;
         for (s, v) in self.share.iter_mut().zip(&speed) {
@@ -116,20 +117,78 @@ impl Shares {
     }
 }
 
-/// A member's busy time in the current balancing window, ns, on its own cache line.
-#[repr(align(128))]
-#[derive(Default)]
-pub(crate) struct Busy {
-    pub(crate) pairs: AtomicU64,
-    pub(crate) particles: AtomicU64,
+/// One step's division of a stage's items 0..n into chunks of `chunk` items, and each member's
+/// own run of chunks (`owned[m]..owned[m + 1]`).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct StagePlan {
+    n: usize,
+    chunk: usize,
+    owned: Vec<usize>,
 }
 
-impl Busy {
-    pub(crate) fn add(counter: &AtomicU64, since: std::time::Instant) {
-        counter.fetch_add(since.elapsed().as_nanos() as u64, Ordering::Relaxed);
+impl StagePlan {
+    pub(crate) fn new(n: usize, chunk: usize, shares: &Shares) -> Self {
+        let chunks = n.div_ceil(chunk);
+        StagePlan { n, chunk, owned: shares.bounds(chunks) }
     }
-    pub(crate) fn take(counter: &AtomicU64) -> f64 {
-        counter.swap(0, Ordering::Relaxed) as f64
+}
+
+/// A member's claim counter and its work in the current balancing window, on its own cache line.
+#[repr(align(128))]
+#[derive(Default)]
+struct MemberCounters {
+    next: AtomicUsize,
+    items: AtomicUsize,
+    busy_ns: AtomicU64,
+}
+
+/// The shared side of a stage: each member takes its own chunks in order, then helps the others
+/// with the chunks they have not taken yet, so that a member slowed down by the machine (an
+/// interrupt, another process on its core) is relieved instead of holding everyone up.
+pub(crate) struct StageQueue {
+    counters: Vec<MemberCounters>,
+}
+
+impl StageQueue {
+    pub(crate) fn new(members: usize) -> Self {
+        StageQueue { counters: (0..members).map(|_| MemberCounters::default()).collect() }
+    }
+
+    /// Before a stage starts (leader only, while the others wait).
+    pub(crate) fn reset(&self, plan: &StagePlan) {
+        for (c, &o) in self.counters.iter().zip(&plan.owned) {
+            c.next.store(o, Ordering::Relaxed);
+        }
+    }
+
+    /// Member `m` works through the stage: `f` on each claimed item range (a range starts at a
+    /// multiple of `plan.chunk`). Every chunk is claimed by exactly one member.
+    pub(crate) fn work(&self, plan: &StagePlan, m: usize, mut f: impl FnMut(std::ops::Range<usize>)) {
+        let t0 = std::time::Instant::now();
+        let members = self.counters.len();
+        let mut items = 0;
+        for k in 0..members {
+            let o = (m + k) % members;
+            let end = plan.owned[o + 1];
+            loop {
+                let c = self.counters[o].next.fetch_add(1, Ordering::Relaxed);
+                if c >= end {
+                    break;
+                }
+                let lo = c * plan.chunk;
+                let hi = (lo + plan.chunk).min(plan.n);
+                f(lo..hi);
+                items += hi - lo;
+            }
+        }
+        let me = &self.counters[m];
+        me.items.fetch_add(items, Ordering::Relaxed);
+        me.busy_ns.fetch_add(t0.elapsed().as_nanos() as u64, Ordering::Relaxed);
+    }
+
+    /// (items, busy ns) of each member since the last call (leader only, while the others wait).
+    pub(crate) fn take_window(&self) -> Vec<(f64, f64)> {
+        self.counters.iter().map(|c| (c.items.swap(0, Ordering::Relaxed) as f64, c.busy_ns.swap(0, Ordering::Relaxed) as f64)).collect()
     }
 }
 
@@ -140,24 +199,52 @@ mod tests {
     #[test]
     fn shares_converge_to_equal_busy_times() {
         // items cost 1 in the first half of the range and 4 in the second: equal work puts the
-        // bound at 0.8 of the range; busy times are those the bounds give
+        // bound at 0.8 of the range
         let n = 10_000usize;
         let cost = |a: usize, b: usize| -> f64 { (a..b).map(|k| if k < n / 2 { 1.0 } else { 4.0 }).sum() };
         let mut s = Shares::even(2);
         for _ in 0..30 {
-            let b = s.bounds(n, 64);
-            s.adapt(&[cost(b[0], b[1]), cost(b[1], b[2])]);
+            let b = s.bounds(n);
+            s.adapt(&[((b[1] - b[0]) as f64, cost(b[0], b[1])), ((b[2] - b[1]) as f64, cost(b[1], b[2]))]);
         }
-        let b = s.bounds(n, 64);
-        assert_eq!(b[0], 0);
-        assert_eq!(b[2], n);
-        assert_eq!(b[1] % 64, 0);
+        let b = s.bounds(n);
+        assert_eq!((b[0], b[2]), (0, n));
         let (w0, w1) = (cost(b[0], b[1]), cost(b[1], b[2]));
-        assert!((w0 - w1).abs() / (w0 + w1) < 0.02, "{b:?}: {w0} vs {w1}");
+        assert!((w0 - w1).abs() / (w0 + w1) < 0.01, "{b:?}: {w0} vs {w1}");
         // a member that measured nothing leaves the shares as they are
-        let before = s.bounds(n, 1);
-        s.adapt(&[0.0, 1.0]);
-        assert_eq!(s.bounds(n, 1), before);
+        s.adapt(&[(0.0, 0.0), (10.0, 1.0)]);
+        assert_eq!(s.bounds(n), b);
+    }
+
+    #[test]
+    fn every_chunk_is_done_once_even_when_a_member_stalls() {
+        let (members, n, chunk) = (3, 1000usize, 7);
+        let queue = StageQueue::new(members);
+        let plan = StagePlan::new(n, chunk, &Shares::even(members));
+        let hits: Vec<AtomicUsize> = (0..n).map(|_| AtomicUsize::new(0)).collect();
+        for _round in 0..20 {
+            queue.reset(&plan);
+            std::thread::scope(|s| {
+                for m in 0..members {
+                    let (queue, plan, hits) = (&queue, &plan, &hits);
+                    s.spawn(move || {
+                        if m == 1 {
+                            // a member that comes late: the others take its chunks
+                            std::thread::sleep(std::time::Duration::from_millis(2));
+                        }
+                        queue.work(plan, m, |r| {
+                            assert_eq!(r.start % chunk, 0);
+                            for k in r {
+                                hits[k].fetch_add(1, Ordering::Relaxed);
+                            }
+                        });
+                    });
+                }
+            });
+        }
+        assert!(hits.iter().all(|h| h.load(Ordering::Relaxed) == 20));
+        let done = queue.take_window();
+        assert_eq!(done.iter().map(|d| d.0).sum::<f64>(), 20.0 * n as f64);
     }
 
     #[test]

@@ -20,11 +20,11 @@
 use crate::contacts::{ContactStore, PairOut};
 use crate::law::{ContactGeometry, ContactLaw, ContactState, PairView, Partner, StepContext};
 use crate::particles::Particles;
-use crate::team::{Busy, Shares, TeamSync};
+use crate::team::{Shares, StagePlan, StageQueue, TeamSync};
 use crate::walls::{Die, WallId, N_WALLS};
 use glam::DVec3;
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// Forces of the walls on one particle.
@@ -167,6 +167,31 @@ fn par_ranges(n: usize, min_chunk: usize, f: impl Fn(std::ops::Range<usize>) + S
     });
 }
 
+/// Pairs per block of the pair stage: the interacting ones of a block are gathered and evaluated
+/// together.
+const PAIR_BLOCK: usize = 128;
+
+/// A thread's working arrays for the pair stage's blocks (two passes per block: find the
+/// interacting pairs without branching on it, the test being unpredictable, then evaluate only
+/// those), made once per thread and stage, not per block.
+struct PairScratch<S> {
+    touch: [u32; PAIR_BLOCK],
+    ij: [[u32; 2]; PAIR_BLOCK],
+    st: [S; PAIR_BLOCK],
+    po: [PairOut; PAIR_BLOCK],
+}
+
+impl<S: ContactState> PairScratch<S> {
+    fn new() -> Box<Self> {
+        Box::new(PairScratch {
+            touch: [0; PAIR_BLOCK],
+            ij: [[0; 2]; PAIR_BLOCK],
+            st: [S::default(); PAIR_BLOCK],
+            po: [PairOut::default(); PAIR_BLOCK],
+        })
+    }
+}
+
 /// Everything the pair stage reads and writes, as raw views: one step's pair evaluation.
 struct PairJob<L: ContactLaw> {
     law: *const L,
@@ -193,7 +218,7 @@ impl<L: ContactLaw> PairJob<L> {
     /// # Safety
     /// The views are those of a live world; no other thread evaluates a pair in `r`, and nobody
     /// writes the particle arrays meanwhile.
-    unsafe fn run(&self, r: std::ops::Range<usize>) {
+    unsafe fn run(&self, r: std::ops::Range<usize>, scratch: &mut PairScratch<L::State>) {
         let law = &*self.law;
         let ctx = self.ctx;
         let max_gap = law.max_gap();
@@ -207,16 +232,10 @@ impl<L: ContactLaw> PairJob<L> {
             material: self.material.slice(),
         };
         let (state, out, out2, live) = (self.state, self.out, self.out2, self.live);
-        // two passes per block: find the interacting pairs without branching on it (the test
-        // is unpredictable), then evaluate only those
-        const B: usize = 128;
-        let mut touch = [0u32; B];
-        let mut ij = [[0u32; 2]; B];
-        let mut st = [L::State::default(); B];
-        let mut po = [PairOut::default(); B];
+        let PairScratch { touch, ij, st, po } = scratch;
         let mut lo = r.start;
         while lo < r.end {
-            let hi = (lo + B).min(r.end);
+            let hi = (lo + PAIR_BLOCK).min(r.end);
             let mut cnt = 0usize;
             for k in lo..hi {
                 // indices come from the pair list built for these arrays; k is unique to this range
@@ -438,6 +457,12 @@ impl<L: ContactLaw> ParticleJob<L> {
 /// pool's parallel loops instead of a team (a team's start costs tens of microseconds).
 const TEAM_MIN_PARTICLES_PER_THREAD: usize = 2 * PUNCH_BLOCK;
 const TEAM_MIN_STEPS: u64 = 64;
+/// Cores this process may run on.
+fn cores() -> usize {
+    static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
 /// Steps between two adaptations of the members' shares.
 const BALANCE_WINDOW: u64 = 16;
 
@@ -445,22 +470,25 @@ const BALANCE_WINDOW: u64 = 16;
 struct StepJobs<L: ContactLaw> {
     pairs: PairJob<L>,
     particles: ParticleJob<L>,
-    /// Each member's pair range and particle range, `members + 1` bounds each.
-    pair_splits: Vec<usize>,
-    particle_splits: Vec<usize>,
+    pair_plan: StagePlan,
+    particle_plan: StagePlan,
     /// The run is over: members leave.
     stop: bool,
 }
 
-/// What the team shares: the meeting point, the current step's jobs, the skin alarm.
+/// What the team shares: the meeting point, the current step's jobs, the stages' chunk queues,
+/// the skin alarm.
 struct TeamState<L: ContactLaw> {
     sync: TeamSync,
     jobs: std::cell::UnsafeCell<Option<StepJobs<L>>>,
+    pair_queue: StageQueue,
+    particle_queue: StageQueue,
     moved: AtomicBool,
-    /// Each member's busy time per stage since the last rebalance.
-    busy: Vec<Busy>,
 }
 unsafe impl<L: ContactLaw> Sync for TeamState<L> {}
+
+/// Items per claimed chunk of the team's stages (pairs; particles: one punch block).
+const TEAM_PAIR_CHUNK: usize = 256;
 
 impl<L: ContactLaw> World<L> {
     /// A world; `params.mass_scale` must be positive and finite (input checks say so to the user).
@@ -551,7 +579,9 @@ impl<L: ContactLaw> World<L> {
         self.first_kick_drift();
         self.times.integrate += t0.elapsed();
         let threads = rayon::current_num_threads();
-        if threads > 1 && nsteps >= TEAM_MIN_STEPS && self.particles.len() >= threads * TEAM_MIN_PARTICLES_PER_THREAD {
+        // a team spins between stages: with more threads than cores it would fight itself
+        if threads > 1 && threads <= cores() && nsteps >= TEAM_MIN_STEPS && self.particles.len() >= threads * TEAM_MIN_PARTICLES_PER_THREAD
+        {
             self.run_team(nsteps, threads);
             return;
         }
@@ -587,8 +617,9 @@ impl<L: ContactLaw> World<L> {
         let team = TeamState::<L> {
             sync: TeamSync::new(members),
             jobs: std::cell::UnsafeCell::new(None),
+            pair_queue: StageQueue::new(members),
+            particle_queue: StageQueue::new(members),
             moved: AtomicBool::new(false),
-            busy: (0..members).map(|_| Busy::default()).collect(),
         };
         let world = WorldPtr(self as *mut Self);
         let team = &team;
@@ -599,12 +630,27 @@ impl<L: ContactLaw> World<L> {
                 std::panic::resume_unwind(e);
             }
         };
-        // the leader: serial work between the meetings, the balance, its own share of each stage
+        // one member's part of the two parallel stages of a step
+        let pairs = |jobs: &StepJobs<L>, m: usize, scratch: &mut PairScratch<L::State>| {
+            // SAFETY: each chunk is claimed by one member; particles are not written meanwhile
+            team.pair_queue.work(&jobs.pair_plan, m, |r| unsafe { jobs.pairs.run(r, scratch) });
+        };
+        let particles = |jobs: &StepJobs<L>, m: usize| {
+            let mut far = false;
+            // SAFETY: each chunk (a multiple of PUNCH_BLOCK) is claimed by one member; the pair
+            // results are not written meanwhile
+            team.particle_queue.work(&jobs.particle_plan, m, |r| far |= unsafe { jobs.particles.run(r) });
+            if far {
+                team.moved.store(true, Ordering::Relaxed);
+            }
+        };
+        // the leader: serial work between the meetings, the balance, its own part of each stage
         let lead = || {
             let (mut pair_shares, mut particle_shares) = (Shares::even(members), Shares::even(members));
             let mut s = 0u64;
             let mut t_particles = Instant::now();
             let mut t_pairs = Duration::ZERO;
+            let mut scratch = PairScratch::new();
             loop {
                 // SAFETY: the other members wait in `arrive` while the leader holds the world
                 let stop = team.sync.lead(|| unsafe {
@@ -626,19 +672,23 @@ impl<L: ContactLaw> World<L> {
                     }
                     let rebalance = s > 0 && s.is_multiple_of(BALANCE_WINDOW);
                     if rebalance {
-                        let busy = |f: fn(&Busy) -> &AtomicU64| -> Vec<f64> { team.busy.iter().map(|b| Busy::take(f(b))).collect() };
-                        pair_shares.adapt(&busy(|b| &b.pairs));
-                        particle_shares.adapt(&busy(|b| &b.particles));
+                        pair_shares.adapt(&team.pair_queue.take_window());
+                        particle_shares.adapt(&team.particle_queue.take_window());
                     }
-                    let new_bounds = rebalance || w.needs_rebuild || slot.is_none();
+                    let new_plans = rebalance || w.needs_rebuild || slot.is_none();
                     w.begin_step();
                     let pairs = w.pair_job();
                     let particles = w.particle_job(s + 1 < nsteps);
-                    let (pair_splits, particle_splits) = match slot.take() {
-                        Some(j) if !new_bounds => (j.pair_splits, j.particle_splits),
-                        _ => (pair_shares.bounds(w.contacts.len(), 1), particle_shares.bounds(w.particles.len(), PUNCH_BLOCK)),
+                    let (pair_plan, particle_plan) = match slot.take() {
+                        Some(j) if !new_plans => (j.pair_plan, j.particle_plan),
+                        _ => (
+                            StagePlan::new(w.contacts.len(), TEAM_PAIR_CHUNK, &pair_shares),
+                            StagePlan::new(w.particles.len(), PUNCH_BLOCK, &particle_shares),
+                        ),
                     };
-                    *slot = Some(StepJobs { pairs, particles, pair_splits, particle_splits, stop: false });
+                    team.pair_queue.reset(&pair_plan);
+                    team.particle_queue.reset(&particle_plan);
+                    *slot = Some(StepJobs { pairs, particles, pair_plan, particle_plan, stop: false });
                     false
                 });
                 if stop {
@@ -647,36 +697,29 @@ impl<L: ContactLaw> World<L> {
                 // SAFETY: the jobs stay as published until the next `lead`
                 let jobs = unsafe { (*team.jobs.get()).as_ref().unwrap() };
                 let t2 = Instant::now();
-                unsafe { jobs.pairs.run(jobs.pair_splits[0]..jobs.pair_splits[1]) };
-                Busy::add(&team.busy[0].pairs, t2);
+                pairs(jobs, 0, &mut scratch);
                 team.sync.lead(|| ());
                 let t3 = Instant::now();
                 t_pairs += t3 - t2;
-                if unsafe { jobs.particles.run(jobs.particle_splits[0]..jobs.particle_splits[1]) } {
-                    team.moved.store(true, Ordering::Relaxed);
-                }
-                Busy::add(&team.busy[0].particles, t3);
+                particles(jobs, 0);
                 t_particles = t3;
                 s += 1;
             }
         };
         // a member other than the leader
-        let member = |m: usize| loop {
-            team.sync.arrive();
-            // SAFETY: published by the leader before it released the team
-            let jobs = unsafe { (*team.jobs.get()).as_ref().unwrap() };
-            if jobs.stop {
-                return;
+        let member = |m: usize| {
+            let mut scratch = PairScratch::new();
+            loop {
+                team.sync.arrive();
+                // SAFETY: published by the leader before it released the team
+                let jobs = unsafe { (*team.jobs.get()).as_ref().unwrap() };
+                if jobs.stop {
+                    return;
+                }
+                pairs(jobs, m, &mut scratch);
+                team.sync.arrive();
+                particles(jobs, m);
             }
-            let t = Instant::now();
-            unsafe { jobs.pairs.run(jobs.pair_splits[m]..jobs.pair_splits[m + 1]) };
-            Busy::add(&team.busy[m].pairs, t);
-            team.sync.arrive();
-            let t = Instant::now();
-            if unsafe { jobs.particles.run(jobs.particle_splits[m]..jobs.particle_splits[m + 1]) } {
-                team.moved.store(true, Ordering::Relaxed);
-            }
-            Busy::add(&team.busy[m].particles, t);
         };
         std::thread::scope(|scope| {
             for m in 1..members {
@@ -807,7 +850,7 @@ impl<L: ContactLaw> World<L> {
     fn pair_stage(&mut self) {
         let job = self.pair_job();
         // SAFETY: the ranges are disjoint; the particle arrays are not written meanwhile
-        par_ranges(self.contacts.len(), 512, |r| unsafe { job.run(r) });
+        par_ranges(self.contacts.len(), 512, |r| unsafe { job.run(r, &mut PairScratch::new()) });
     }
 
     /// Accumulates forces, wall contacts and gravity; then the second half-kick, and when
