@@ -89,7 +89,7 @@ pub struct SinterSection {
     /// on the heating clock (unloading: let it go to ~0 at the end).
     pub pressure_pa: Option<f64>,
     pub pressure_schedule: Option<Vec<[f64; 2]>>,
-    /// A sweep: one full run (cold pressing and cycle) per pressure, into OUT/p-<MPa>MPa.
+    /// A sweep: one full run (cold pressing and cycle) per pressure, into `OUT/p-<MPa>MPa`.
     pub pressures_pa: Option<Vec<f64>>,
     /// Overrides of the card's grain-boundary diffusivity D0b (m²/s) and Q (kJ/mol).
     pub d0b_m2_s: Option<f64>,
@@ -318,7 +318,7 @@ pub fn setup(cfg: SinterConfig, path: &Path) -> Result<SinterSetup, InputError> 
 
 impl SinterSetup {
     /// The single runs of this setup: itself, or one per pressure of the sweep (cold pressing and
-    /// the cycle at that pressure, output into OUT/p-<MPa>MPa).
+    /// the cycle at that pressure, output into `OUT/p-<MPa>MPa`).
     pub fn runs(&self) -> Vec<SinterSetup> {
         if self.sweep.is_empty() {
             return vec![self.clone()];

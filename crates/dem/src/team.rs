@@ -67,10 +67,10 @@ impl TeamSync {
     }
 }
 
-/// How a stage's items are shared among the members: fractions adapted to the members' measured
-/// speed, so that they reach the next meeting together although the cost per item varies in
-/// space (touching and free pairs, particles at walls). Where the bounds fall does not change any
-/// number, only who computes it.
+/// How the chunks of a step are shared among the members: fractions adapted to the members'
+/// measured cost per chunk, so that they reach the meetings together although the cost varies in
+/// space (touching and free pairs, particles at walls, the settled bottom and the falling top).
+/// Where the bounds fall does not change any number, only who computes it.
 pub(crate) struct Shares {
     share: Vec<f64>,
 }
@@ -97,18 +97,17 @@ impl Shares {
         b
     }
 
-    /// New shares from what each member did over a window (items, busy time): each member's
-    /// speed is items/busy, the new shares are proportional to the speeds, and the step is damped
-    /// by half against timing noise. A member that measured nothing leaves the shares as they are.
-    pub(crate) fn adapt(&mut self, done: &[(f64, f64)]) {
-        if !done.iter().all(|&(n, t)| n > 0.0 && t > 0.0 && t.is_finite()) {
+    /// New shares from each member's cost per item on its own range over a window: shares
+    /// proportional to the speeds (1/cost), the step damped by half against timing noise. A
+    /// member that measured nothing leaves the shares as they are.
+    pub(crate) fn adapt(&mut self, cost: &[f64]) {
+        if !cost.iter().all(|&c| c > 0.0 && c.is_finite()) {
             return;
         }
-        let speed: Vec<f64> = done.iter().map(|(n, t)| n / t).collect();
-        let total: f64 = speed.iter().sum();
+        let total: f64 = cost.iter().map(|c| 1.0 / c).sum();
         let floor = MIN_SHARE / self.share.len() as f64;
-        for (s, v) in self.share.iter_mut().zip(&speed) {
-            *s = (0.5 * *s + 0.5 * v / total).max(floor);
+        for (s, c) in self.share.iter_mut().zip(cost) {
+            *s = (0.5 * *s + 0.5 / (c * total)).max(floor);
         }
         let sum: f64 = self.share.iter().sum();
         for s in &mut self.share {
@@ -117,34 +116,52 @@ impl Shares {
     }
 }
 
-/// One step's division of a stage's items 0..n into chunks of `chunk` items, and each member's
-/// own run of chunks (`owned[m]..owned[m + 1]`).
+/// One step's division of `chunks` chunks among the members: member m owns
+/// `owned[m]..owned[m + 1]`.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct StagePlan {
-    n: usize,
-    chunk: usize,
     owned: Vec<usize>,
 }
 
 impl StagePlan {
-    pub(crate) fn new(n: usize, chunk: usize, shares: &Shares) -> Self {
-        let chunks = n.div_ceil(chunk);
-        StagePlan { n, chunk, owned: shares.bounds(chunks) }
+    pub(crate) fn new(chunks: usize, shares: &Shares) -> Self {
+        StagePlan { owned: shares.bounds(chunks) }
     }
 }
 
-/// A member's claim counter and its work in the current balancing window, on its own cache line.
+/// A member's unclaimed chunks (`lo << 32 | hi`) and its own-run work in the current balancing
+/// window, on its own cache line.
 #[repr(align(128))]
 #[derive(Default)]
 struct MemberCounters {
-    next: AtomicUsize,
-    items: AtomicUsize,
-    busy_ns: AtomicU64,
+    unclaimed: AtomicU64,
+    own_chunks: AtomicUsize,
+    own_ns: AtomicU64,
+}
+
+impl MemberCounters {
+    /// Claims the lowest (`front`) or highest unclaimed chunk of this member's run.
+    fn claim(&self, front: bool) -> Option<usize> {
+        let mut v = self.unclaimed.load(Ordering::Relaxed);
+        loop {
+            let (lo, hi) = (v >> 32, v & 0xffff_ffff);
+            if lo >= hi {
+                return None;
+            }
+            let (next, c) = if front { ((lo + 1) << 32 | hi, lo) } else { (lo << 32 | (hi - 1), hi - 1) };
+            match self.unclaimed.compare_exchange_weak(v, next, Ordering::Relaxed, Ordering::Relaxed) {
+                Ok(_) => return Some(c as usize),
+                Err(now) => v = now,
+            }
+        }
+    }
 }
 
 /// The shared side of a stage: each member takes its own chunks in order, then helps the others
 /// with the chunks they have not taken yet, so that a member slowed down by the machine (an
-/// interrupt, another process on its core) is relieved instead of holding everyone up.
+/// interrupt, another process on its core) is relieved instead of holding everyone up. Even
+/// members walk their runs upwards and odd ones downwards, and helpers take a run from its other
+/// end: with neighbouring runs, helped chunks lie next to the helper's own, whose data it holds.
 pub(crate) struct StageQueue {
     counters: Vec<MemberCounters>,
 }
@@ -156,39 +173,52 @@ impl StageQueue {
 
     /// Before a stage starts (leader only, while the others wait).
     pub(crate) fn reset(&self, plan: &StagePlan) {
-        for (c, &o) in self.counters.iter().zip(&plan.owned) {
-            c.next.store(o, Ordering::Relaxed);
+        for (m, c) in self.counters.iter().enumerate() {
+            let (lo, hi) = (plan.owned[m] as u64, plan.owned[m + 1] as u64);
+            assert!(hi < 1 << 32, "too many chunks");
+            c.unclaimed.store(lo << 32 | hi, Ordering::Relaxed);
         }
     }
 
-    /// Member `m` works through the stage: `f` on each claimed item range (a range starts at a
-    /// multiple of `plan.chunk`). Every chunk is claimed by exactly one member.
-    pub(crate) fn work(&self, plan: &StagePlan, m: usize, mut f: impl FnMut(std::ops::Range<usize>)) {
+    /// Member `m` works through the stage: `f` on each chunk it claims; every chunk is claimed by
+    /// exactly one member.
+    pub(crate) fn work(&self, m: usize, mut f: impl FnMut(usize)) {
         let t0 = std::time::Instant::now();
         let members = self.counters.len();
-        let mut items = 0;
-        for k in 0..members {
-            let o = (m + k) % members;
-            let end = plan.owned[o + 1];
-            loop {
-                let c = self.counters[o].next.fetch_add(1, Ordering::Relaxed);
-                if c >= end {
-                    break;
+        let me = &self.counters[m];
+        let mut own = 0;
+        while let Some(c) = me.claim(m % 2 == 0) {
+            f(c);
+            own += 1;
+        }
+        me.own_chunks.fetch_add(own, Ordering::Relaxed);
+        me.own_ns.fetch_add(t0.elapsed().as_nanos() as u64, Ordering::Relaxed);
+        // then the neighbours' runs, nearest first, each from the end next to this member's run
+        for d in 1..members {
+            for o in [m.wrapping_sub(d), m + d] {
+                if o < members {
+                    while let Some(c) = self.counters[o].claim(o > m) {
+                        f(c);
+                    }
                 }
-                let lo = c * plan.chunk;
-                let hi = (lo + plan.chunk).min(plan.n);
-                f(lo..hi);
-                items += hi - lo;
             }
         }
-        let me = &self.counters[m];
-        me.items.fetch_add(items, Ordering::Relaxed);
-        me.busy_ns.fetch_add(t0.elapsed().as_nanos() as u64, Ordering::Relaxed);
     }
 
-    /// (items, busy ns) of each member since the last call (leader only, while the others wait).
-    pub(crate) fn take_window(&self) -> Vec<(f64, f64)> {
-        self.counters.iter().map(|c| (c.items.swap(0, Ordering::Relaxed) as f64, c.busy_ns.swap(0, Ordering::Relaxed) as f64)).collect()
+    /// Each member's cost per own chunk since the last call, ns (0 where it did none; leader
+    /// only, while the others wait).
+    pub(crate) fn take_window(&self) -> Vec<f64> {
+        self.counters
+            .iter()
+            .map(|c| {
+                let (n, t) = (c.own_chunks.swap(0, Ordering::Relaxed), c.own_ns.swap(0, Ordering::Relaxed));
+                if n == 0 {
+                    0.0
+                } else {
+                    t as f64 / n as f64
+                }
+            })
+            .collect()
     }
 }
 
@@ -205,46 +235,45 @@ mod tests {
         let mut s = Shares::even(2);
         for _ in 0..30 {
             let b = s.bounds(n);
-            s.adapt(&[((b[1] - b[0]) as f64, cost(b[0], b[1])), ((b[2] - b[1]) as f64, cost(b[1], b[2]))]);
+            s.adapt(&[cost(b[0], b[1]) / (b[1] - b[0]) as f64, cost(b[1], b[2]) / (b[2] - b[1]) as f64]);
         }
         let b = s.bounds(n);
         assert_eq!((b[0], b[2]), (0, n));
         let (w0, w1) = (cost(b[0], b[1]), cost(b[1], b[2]));
         assert!((w0 - w1).abs() / (w0 + w1) < 0.01, "{b:?}: {w0} vs {w1}");
         // a member that measured nothing leaves the shares as they are
-        s.adapt(&[(0.0, 0.0), (10.0, 1.0)]);
+        s.adapt(&[0.0, 1.0]);
         assert_eq!(s.bounds(n), b);
     }
 
     #[test]
     fn every_chunk_is_done_once_even_when_a_member_stalls() {
-        let (members, n, chunk) = (3, 1000usize, 7);
+        let (members, chunks) = (3, 150usize);
         let queue = StageQueue::new(members);
-        let plan = StagePlan::new(n, chunk, &Shares::even(members));
-        let hits: Vec<AtomicUsize> = (0..n).map(|_| AtomicUsize::new(0)).collect();
+        let plan = StagePlan::new(chunks, &Shares::even(members));
+        let hits: Vec<AtomicUsize> = (0..chunks).map(|_| AtomicUsize::new(0)).collect();
         for _round in 0..20 {
             queue.reset(&plan);
             std::thread::scope(|s| {
                 for m in 0..members {
-                    let (queue, plan, hits) = (&queue, &plan, &hits);
+                    let (queue, hits) = (&queue, &hits);
                     s.spawn(move || {
                         if m == 1 {
                             // a member that comes late: the others take its chunks
                             std::thread::sleep(std::time::Duration::from_millis(2));
                         }
-                        queue.work(plan, m, |r| {
-                            assert_eq!(r.start % chunk, 0);
-                            for k in r {
-                                hits[k].fetch_add(1, Ordering::Relaxed);
-                            }
+                        queue.work(m, |c| {
+                            hits[c].fetch_add(1, Ordering::Relaxed);
+                            std::thread::sleep(std::time::Duration::from_micros(20));
                         });
                     });
                 }
             });
         }
         assert!(hits.iter().all(|h| h.load(Ordering::Relaxed) == 20));
-        let done = queue.take_window();
-        assert_eq!(done.iter().map(|d| d.0).sum::<f64>(), 20.0 * n as f64);
+        // the late member did few of its own chunks, the others all of theirs
+        let cost = queue.take_window();
+        assert!(cost[0] > 0.0 && cost[2] > 0.0, "{cost:?}");
     }
 
     #[test]

@@ -16,6 +16,10 @@
 //!
 //! Stages 5 and 1 of the next step run in one pass. Every sum has a fixed order, so the results
 //! are bit-for-bit the same for any number of threads.
+//!
+//! With several threads, `run` keeps one team of threads for all its steps (`run_team` and the
+//! `team` module): stages 4 and 5 are shared out in chunks, stages 2 and 3 are done by the
+//! leader while the others wait, and the team meets twice a step.
 
 use crate::contacts::{ContactStore, PairOut};
 use crate::law::{ContactGeometry, ContactLaw, ContactState, PairView, Partner, StepContext};
@@ -470,10 +474,29 @@ const BALANCE_WINDOW: u64 = 16;
 struct StepJobs<L: ContactLaw> {
     pairs: PairJob<L>,
     particles: ParticleJob<L>,
-    pair_plan: StagePlan,
-    particle_plan: StagePlan,
+    /// Who owns which chunks of `PUNCH_BLOCK` particles, in both stages: in the pair stage a
+    /// chunk is the pairs whose first member is one of its particles, so that a member mostly
+    /// reads the particles it moved and writes the pair results it sums next.
+    plan: StagePlan,
     /// The run is over: members leave.
     stop: bool,
+}
+
+impl<L: ContactLaw> StepJobs<L> {
+    /// Particles of chunk `c`.
+    fn particle_range(&self, c: usize) -> std::ops::Range<usize> {
+        let n = self.particles.pos.len;
+        c * PUNCH_BLOCK..((c + 1) * PUNCH_BLOCK).min(n)
+    }
+    /// Pairs whose first member is in chunk `c` (the list is sorted by first member).
+    ///
+    /// # Safety
+    /// The jobs are those of a live world.
+    unsafe fn pair_range(&self, c: usize) -> std::ops::Range<usize> {
+        let first = self.particles.first.slice();
+        let r = self.particle_range(c);
+        first[r.start] as usize..first[r.end] as usize
+    }
 }
 
 /// What the team shares: the meeting point, the current step's jobs, the stages' chunk queues,
@@ -486,9 +509,6 @@ struct TeamState<L: ContactLaw> {
     moved: AtomicBool,
 }
 unsafe impl<L: ContactLaw> Sync for TeamState<L> {}
-
-/// Items per claimed chunk of the team's stages (pairs; particles: one punch block).
-const TEAM_PAIR_CHUNK: usize = 256;
 
 impl<L: ContactLaw> World<L> {
     /// A world; `params.mass_scale` must be positive and finite (input checks say so to the user).
@@ -633,20 +653,20 @@ impl<L: ContactLaw> World<L> {
         // one member's part of the two parallel stages of a step
         let pairs = |jobs: &StepJobs<L>, m: usize, scratch: &mut PairScratch<L::State>| {
             // SAFETY: each chunk is claimed by one member; particles are not written meanwhile
-            team.pair_queue.work(&jobs.pair_plan, m, |r| unsafe { jobs.pairs.run(r, scratch) });
+            team.pair_queue.work(m, |c| unsafe { jobs.pairs.run(jobs.pair_range(c), scratch) });
         };
         let particles = |jobs: &StepJobs<L>, m: usize| {
             let mut far = false;
-            // SAFETY: each chunk (a multiple of PUNCH_BLOCK) is claimed by one member; the pair
-            // results are not written meanwhile
-            team.particle_queue.work(&jobs.particle_plan, m, |r| far |= unsafe { jobs.particles.run(r) });
+            // SAFETY: each chunk (one punch block) is claimed by one member; the pair results are
+            // not written meanwhile
+            team.particle_queue.work(m, |c| far |= unsafe { jobs.particles.run(jobs.particle_range(c)) });
             if far {
                 team.moved.store(true, Ordering::Relaxed);
             }
         };
         // the leader: serial work between the meetings, the balance, its own part of each stage
         let lead = || {
-            let (mut pair_shares, mut particle_shares) = (Shares::even(members), Shares::even(members));
+            let mut shares = Shares::even(members);
             let mut s = 0u64;
             let mut t_particles = Instant::now();
             let mut t_pairs = Duration::ZERO;
@@ -672,23 +692,21 @@ impl<L: ContactLaw> World<L> {
                     }
                     let rebalance = s > 0 && s.is_multiple_of(BALANCE_WINDOW);
                     if rebalance {
-                        pair_shares.adapt(&team.pair_queue.take_window());
-                        particle_shares.adapt(&team.particle_queue.take_window());
+                        // a chunk's cost is its pairs' and its particles' (a zero: not measured)
+                        let (cp, cq) = (team.pair_queue.take_window(), team.particle_queue.take_window());
+                        let cost: Vec<f64> = cp.iter().zip(&cq).map(|(p, q)| if *p > 0.0 && *q > 0.0 { p + q } else { 0.0 }).collect();
+                        shares.adapt(&cost);
                     }
-                    let new_plans = rebalance || w.needs_rebuild || slot.is_none();
                     w.begin_step();
                     let pairs = w.pair_job();
                     let particles = w.particle_job(s + 1 < nsteps);
-                    let (pair_plan, particle_plan) = match slot.take() {
-                        Some(j) if !new_plans => (j.pair_plan, j.particle_plan),
-                        _ => (
-                            StagePlan::new(w.contacts.len(), TEAM_PAIR_CHUNK, &pair_shares),
-                            StagePlan::new(w.particles.len(), PUNCH_BLOCK, &particle_shares),
-                        ),
+                    let plan = match slot.take() {
+                        Some(j) if !rebalance => j.plan,
+                        _ => StagePlan::new(w.particles.len().div_ceil(PUNCH_BLOCK), &shares),
                     };
-                    team.pair_queue.reset(&pair_plan);
-                    team.particle_queue.reset(&particle_plan);
-                    *slot = Some(StepJobs { pairs, particles, pair_plan, particle_plan, stop: false });
+                    team.pair_queue.reset(&plan);
+                    team.particle_queue.reset(&plan);
+                    *slot = Some(StepJobs { pairs, particles, plan, stop: false });
                     false
                 });
                 if stop {
@@ -904,14 +922,22 @@ impl<L: ContactLaw> World<L> {
             }
         }
         let dims = ((hi - lo) / cell).floor().as_uvec3() + glam::UVec3::ONE;
-        let (nx, ny, nz) = (dims.x as usize, dims.y as usize, dims.z as usize);
-        let ncell = nx * ny * nz;
+        let dims = [dims.x as usize, dims.y as usize, dims.z as usize];
+        // cells numbered with the longest axis slowest: a cut through the particle order (the
+        // threads' ranges) is then a plane across the short axes, with the fewest pairs across
+        // it, and each particle's neighbours lie closest in index (a die: x, y, then z)
+        let mut axes = [0usize, 1, 2];
+        axes.sort_by_key(|&a| std::cmp::Reverse(dims[a]));
+        let [a0, a1, a2] = axes;
+        let (n0, n1, n2) = (dims[a0], dims[a1], dims[a2]);
+        let ncell = n0 * n1 * n2;
+        let coords = |x: DVec3| -> (usize, usize, usize) {
+            let c = ((x - lo) / cell).floor().to_array();
+            ((c[a0] as usize).min(n0 - 1), (c[a1] as usize).min(n1 - 1), (c[a2] as usize).min(n2 - 1))
+        };
         let cell_of = |x: DVec3| -> usize {
-            let c = ((x - lo) / cell).floor();
-            let cx = (c.x as usize).min(nx - 1);
-            let cy = (c.y as usize).min(ny - 1);
-            let cz = (c.z as usize).min(nz - 1);
-            (cz * ny + cy) * nx + cx
+            let (c0, c1, c2) = coords(x);
+            (c0 * n1 + c1) * n2 + c2
         };
         let cells: Vec<usize> = self.particles.pos.iter().map(|&x| cell_of(x)).collect();
         // counting sort by cell (stable)
@@ -950,14 +976,13 @@ impl<L: ContactLaw> World<L> {
         let rad = &self.particles.radius;
         let mut pairs: Vec<[u32; 2]> = Vec::with_capacity(self.contacts.pairs.len().max(8 * n));
         for i in 0..n {
-            let c = cell_of(pos[i]);
-            let (cx, cy, cz) = (c % nx, (c / nx) % ny, c / (nx * ny));
+            let (c0, c1, c2) = coords(pos[i]);
             let (xi, ri) = (pos[i], rad[i]);
-            for z in cz.saturating_sub(1)..(cz + 2).min(nz) {
-                for y in cy.saturating_sub(1)..(cy + 2).min(ny) {
-                    let row = (z * ny + y) * nx;
-                    let (x0, x1) = (cx.saturating_sub(1), (cx + 2).min(nx));
-                    let (a, b) = (start[row + x0] as usize, start[row + x1] as usize);
+            for u0 in c0.saturating_sub(1)..(c0 + 2).min(n0) {
+                for u1 in c1.saturating_sub(1)..(c1 + 2).min(n1) {
+                    let row = (u0 * n1 + u1) * n2;
+                    let (u2a, u2b) = (c2.saturating_sub(1), (c2 + 2).min(n2));
+                    let (a, b) = (start[row + u2a] as usize, start[row + u2b] as usize);
                     for j in a.max(i + 1)..b {
                         let reach = ri + rad[j] + cut_extra;
                         if (pos[j] - xi).length_squared() < reach * reach {

@@ -205,11 +205,17 @@ fn tiny_end_to_end_run_writes_outputs_and_densifies() {
     assert!(r.relative_density_end_of_hold > r.relative_density_hold_start + 0.01, "{r:?}");
     assert!(r.neck_radius_over_r_final > 0.1 && r.neck_radius_over_r_final < (75f64).to_radians().sin() + 1e-9, "{r:?}");
     assert!(r.max_pressure_error_hold < 0.05, "punch pressure error {}", r.max_pressure_error_hold);
-    // σ_sint > 0 once the contacts sinter; tension-positive σ_zz ≈ −P
+    // σ_sint > 0 once the contacts sinter
     let ss = t.column("sigma_sint_pa").unwrap();
     assert!(*ss.last().unwrap() > 0.0);
-    let szz = t.column("sigma_zz_pa").unwrap();
-    assert!((szz.last().unwrap() / -30e6 - 1.0).abs() < 0.1, "σ_zz {}", szz.last().unwrap());
+    // the volume average of σ_zz is the mean axial force over the height per area: between the
+    // bottom stress and the punch stress (wall friction carries the difference), at their mean
+    // for a near-linear (Janssen, here P_b/P ≈ 0.8) profile
+    let last = |c: &str| *t.column(c).unwrap().last().unwrap();
+    let (szz, pt, pb) = (last("sigma_zz_pa"), last("punch_stress_pa"), last("bottom_stress_pa"));
+    assert!((pt / 30e6 - 1.0).abs() < 0.01, "punch stress {pt}");
+    assert!(pb < pt && pb > 0.5 * pt, "bottom stress {pb} vs punch {pt}");
+    assert!((-szz / (0.5 * (pt + pb)) - 1.0).abs() < 0.05, "σ_zz {szz} vs −(P_punch + P_bottom)/2 = {}", -0.5 * (pt + pb));
     assert_eq!(r.lost_contact_states, 0);
     let _ = std::fs::remove_dir_all(&d);
 }

@@ -134,7 +134,7 @@ fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
 fn sinter_text(s: &sinter::SinterSummary) -> String {
     let w = &s.stage_wall_s;
     format!(
-        "{}\n  particles {}, {} threads, D0b {:.4e} m²/s, Q {:.1} kJ/mol\n  wall {:.2} s: settle {:.2}, press {:.2}, heating {:.2}, hold {:.2}, cooling {:.2}\n  cold pressing: {} steps at dt {:.3e} s (mass scale {}), green density {:.4} (inner {:.4})\n  cycle: {} steps at dt {:.3e} s, mass scale {:.3e} (k_max {:.3e} N/m), punch mass {:.3e} kg\n  relative density: start of hold {:.4} (inner {:.4}), end of hold {:.4} (inner {:.4}), final {:.4}\n  shrinkage {:.4}, neck a/r {:.4}, largest density drop in the hold {:.2e}\n  quasi-static: kinetic/elastic ≤ {:.3e}, unbalanced force ratio ≤ {:.3e}, pressure error in the hold ≤ {:.3e}\n  outputs: {}\n",
+        "{}\n  particles {}, threads {}, D0b {:.4e} m²/s, Q {:.1} kJ/mol\n  wall {:.2} s: settle {:.2}, press {:.2}, heating {:.2}, hold {:.2}, cooling {:.2}\n  cold pressing: {} steps at dt {:.3e} s (mass scale {}), green density {:.4} (inner {:.4})\n  cycle: {} steps at dt {:.3e} s, mass scale {:.3e} (k_max {:.3e} N/m), punch mass {:.3e} kg\n  relative density: start of hold {:.4} (inner {:.4}), end of hold {:.4} (inner {:.4}), final {:.4}\n  shrinkage {:.4}, neck a/r {:.4}, largest density drop in the hold {:.2e}\n  quasi-static: kinetic/elastic ≤ {:.3e}, unbalanced force ratio ≤ {:.3e}, pressure error in the hold ≤ {:.3e}\n  outputs: {}\n",
         if s.title.is_empty() { "dem sinter" } else { &s.title },
         s.particles,
         s.threads,
@@ -198,7 +198,7 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
             }
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads.unwrap_or(0)).build().context("starting the worker threads")?;
             ctx.progress(&format!(
-                "dem press: {} particles, dt = {:.3e} s ({:.3} of the Rayleigh time), {} + {} steps, {} threads",
+                "dem press: {} particles, dt = {:.3e} s ({:.3} of the Rayleigh time), {} + {} steps, threads {}",
                 setup.packing.len(),
                 setup.params.dt,
                 setup.params.dt / setup.rayleigh_time,
@@ -211,7 +211,7 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
                 None => press::run(&setup, &mut |m: &str| ctx.progress(m)),
             })?;
             let text = format!(
-                "{}\n  particles {}, steps {} ({} settle + {} press), {} threads\n  wall {:.3} s, {:.4e} particle-steps/s\n  dt {:.3e} s = {:.3} Rayleigh time = {:.4} Hertz contact time, mass scale {}\n  settled bed top {:.5e} m, final punch height {:.5e} m\n  axial stress {:.5e} Pa, wall stress {:.5e} Pa (ratio {:.4}), bottom stress {:.5e} Pa\n  relative density {:.4} (inner cylinder {:.4}), coordination {:.3}, contacts {} (+{} with walls)\n  quasi-static: kinetic/elastic energy {:.3e}, unbalanced force ratio {:.3e}\n  outputs: {}\n",
+                "{}\n  particles {}, steps {} ({} settle + {} press), threads {}\n  wall {:.3} s, {:.4e} particle-steps/s\n  dt {:.3e} s = {:.3} Rayleigh time = {:.4} Hertz contact time, mass scale {}\n  settled bed top {:.5e} m, final punch height {:.5e} m\n  axial stress {:.5e} Pa, wall stress {:.5e} Pa (ratio {:.4}), bottom stress {:.5e} Pa\n  relative density {:.4} (inner cylinder {:.4}), coordination {:.3}, contacts {} (+{} with walls)\n  quasi-static: kinetic/elastic energy {:.3e}, unbalanced force ratio {:.3e}\n  outputs: {}\n",
                 if s.title.is_empty() { "dem press" } else { &s.title },
                 s.particles,
                 s.steps,
@@ -256,7 +256,7 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
             let mut text = String::new();
             for r in &runs {
                 ctx.progress(&format!(
-                    "dem sinter: {} particles, {} threads, cycle {:.0} s, into {}",
+                    "dem sinter: {} particles, threads {}, cycle {:.0} s, into {}",
                     r.press.packing.len(),
                     pool.current_num_threads(),
                     r.duration,
