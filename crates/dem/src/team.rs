@@ -187,7 +187,7 @@ impl StageQueue {
         let members = self.counters.len();
         let me = &self.counters[m];
         let mut own = 0;
-        while let Some(c) = me.claim(m % 2 == 0) {
+        while let Some(c) = me.claim(m.is_multiple_of(2)) {
             f(c);
             own += 1;
         }
