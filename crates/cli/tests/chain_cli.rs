@@ -61,6 +61,7 @@ fn quick_chain_end_to_end_with_reuse() {
     let st: Vec<&str> = v["stages"].as_array().unwrap().iter().map(|s| s["status"].as_str().unwrap()).collect();
     assert_eq!(st, ["reused", "reused", "reused", "reused", "reused", "ran"]);
     assert!(std::fs::read_dir(d.join("r")).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".partial")));
+    assert!(!d.join("r/.lock").exists(), "the run directory's lock outlived the run");
 }
 
 #[test]
@@ -80,4 +81,9 @@ fn chain_input_errors() {
     assert!(!ok && err.contains("moduli.pressures_pa[1]"), "{err}");
     let (ok, _, err) = sinter(&["run", "--out", "r", "--only", "macro"], d);
     assert!(!ok && err.contains("has not run"), "{err}");
+    // a run directory held by a live process (this test) is refused, naming the process
+    std::fs::create_dir_all(d.join("busy")).unwrap();
+    std::fs::write(d.join("busy/.lock"), format!("{}\n", std::process::id())).unwrap();
+    let (ok, _, err) = sinter(&["run", "--out", "busy", "--only", "macro"], d);
+    assert!(!ok && err.contains("in use by another sinter run") && err.contains(&std::process::id().to_string()), "{err}");
 }

@@ -5,7 +5,8 @@
 //! run never leaves a stage that looks finished; a long stage may keep a checkpoint in its
 //! partial directory and resume from it. A finished stage records the hash of its inputs (its
 //! settings, the content of its input files, the code version) in `stage.json`; the next run
-//! reuses it when that hash is unchanged.
+//! reuses it when that hash is unchanged. One process at a time works in a run directory
+//! ([`RunLock`]).
 
 pub mod report;
 
@@ -16,6 +17,74 @@ use sha2::{Digest, Sha256};
 use sinterscale_core::io::write_json;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+/// An exclusive claim of one process on a run directory: the file `RUN/.lock` holds the owner's
+/// process id and goes when the owner ends. Two runs in one directory would remove each other's
+/// partial stages and checkpoints; the second is refused with the owner's pid instead. A lock
+/// left by a process that is gone (killed) is taken over.
+#[derive(Debug)]
+pub struct RunLock {
+    path: PathBuf,
+}
+
+impl RunLock {
+    pub fn acquire(run_dir: &Path) -> Result<Self> {
+        std::fs::create_dir_all(run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
+        let path = run_dir.join(".lock");
+        for _ in 0..3 {
+            match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
+                Ok(mut f) => {
+                    use std::io::Write;
+                    writeln!(f, "{}", std::process::id()).with_context(|| format!("writing {}", path.display()))?;
+                    return Ok(RunLock { path });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let owner = std::fs::read_to_string(&path).ok().and_then(|s| s.trim().parse::<u32>().ok());
+                    match owner {
+                        Some(pid) if process_alive(pid) => bail!(
+                            "{} is in use by another sinter run (process {pid}); wait for it to finish or choose another --out \
+                             (if no such run is going on, remove {})",
+                            run_dir.display(),
+                            path.display()
+                        ),
+                        // the owner is gone (or the file is being written right now: try again)
+                        _ => {
+                            if owner.is_some() {
+                                let _ = std::fs::remove_file(&path);
+                            } else {
+                                std::thread::sleep(std::time::Duration::from_millis(50));
+                                if std::fs::read_to_string(&path).ok().and_then(|s| s.trim().parse::<u32>().ok()).is_none() {
+                                    let _ = std::fs::remove_file(&path);
+                                }
+                            }
+                        }
+                    }
+                }
+                Err(e) => return Err(e).with_context(|| format!("creating {}", path.display())),
+            }
+        }
+        bail!("{}: could not take the run directory's lock {}", run_dir.display(), path.display())
+    }
+}
+
+impl Drop for RunLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+/// Whether a process with this id runs (Linux: /proc; elsewhere every owner counts as alive, and
+/// the error says which file to remove).
+fn process_alive(pid: u32) -> bool {
+    if pid == std::process::id() {
+        return true;
+    }
+    if cfg!(target_os = "linux") {
+        Path::new(&format!("/proc/{pid}")).exists()
+    } else {
+        true
+    }
+}
 
 /// The version of the code: crate version and the git commit it was built from.
 pub fn code_version() -> String {
@@ -173,5 +242,30 @@ impl Pipeline {
         if !self.quiet {
             eprintln!("{msg}");
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_directory_has_one_owner() {
+        let d = tempfile::tempdir().unwrap();
+        let run = d.path().join("run");
+        let lock = RunLock::acquire(&run).unwrap();
+        let e = RunLock::acquire(&run).unwrap_err().to_string();
+        assert!(e.contains("in use by another sinter run") && e.contains(&std::process::id().to_string()), "{e}");
+        assert!(e.contains(&run.display().to_string()), "{e}");
+        drop(lock);
+        assert!(!run.join(".lock").exists());
+        // a lock left by a process that has ended is taken over
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let gone = child.id();
+        child.wait().unwrap();
+        std::fs::write(run.join(".lock"), format!("{gone}\n")).unwrap();
+        let lock = RunLock::acquire(&run).unwrap();
+        assert_eq!(std::fs::read_to_string(run.join(".lock")).unwrap().trim(), std::process::id().to_string());
+        drop(lock);
     }
 }

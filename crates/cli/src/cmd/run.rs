@@ -14,7 +14,7 @@
 //! 6. `macro`: the continuum die model with that table, against the DEM runs.
 
 use crate::chain::report::Report;
-use crate::chain::{code_version, file_hash, Pipeline, Selection, StageStatus};
+use crate::chain::{code_version, file_hash, Pipeline, RunLock, Selection, StageStatus};
 use crate::cmd::moduli::{self, ModuliConfig};
 use crate::output::Ctx;
 use anyhow::{Context, Result};
@@ -228,6 +228,8 @@ pub fn run(args: Args, ctx: &Ctx) -> Result<()> {
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from(if args.quick { "runs/quick" } else { "runs/default" }));
     let mut pipe =
         Pipeline::new(out.clone(), STAGES.to_vec(), Selection { force: args.force, from: args.from.clone(), only: args.only.clone() })?;
+    // held until the chain ends: a second `sinter run` into this directory is refused meanwhile
+    let _lock = RunLock::acquire(&out)?;
     pipe.quiet = ctx.json;
     let say = |m: &str| {
         if !ctx.json {
