@@ -10,7 +10,7 @@
 
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 
-/// Spins (a few ns each) before a waiting thread starts yielding its core (a stage lasts
+/// Spins (one PAUSE, tens of ns, each) before a waiting thread starts yielding its core (a stage lasts
 /// ~10–100 µs; a partner descheduled by the OS must be able to run).
 const SPINS_BEFORE_YIELD: u32 = 1 << 14;
 
@@ -41,9 +41,8 @@ impl TeamSync {
                 panic!("another thread of the DEM team panicked");
             }
             if spins < SPINS_BEFORE_YIELD {
-                // no `spin_loop` hint: under a hypervisor a loop of PAUSE instructions makes the
-                // host take the virtual CPU away (pause-loop exiting), for far longer than a wait
                 spins += 1;
+                std::hint::spin_loop();
             } else {
                 std::thread::yield_now();
             }

@@ -104,6 +104,8 @@ pub struct World<L: ContactLaw> {
     eval_only: bool,
     /// Punch force partial sums per block of `PUNCH_BLOCK` particles (z force on the particles).
     punch_blocks: Vec<f64>,
+    /// The pair stage's working arrays when it runs on this thread alone.
+    pair_scratch: Box<PairScratch<L::State>>,
     forces_valid: bool,
     needs_rebuild: bool,
 }
@@ -147,6 +149,71 @@ impl<T> Shared<T> {
     #[inline(always)]
     unsafe fn slice<'a>(&self) -> &'a [T] {
         std::slice::from_raw_parts(self.ptr, self.len)
+    }
+}
+
+/// The particle arrays as raw views, for the stages' jobs.
+#[derive(Clone, Copy)]
+struct ParticleViews {
+    pos: Shared<DVec3>,
+    vel: Shared<DVec3>,
+    omega: Shared<DVec3>,
+    force: Shared<DVec3>,
+    torque: Shared<DVec3>,
+    radius: Shared<f64>,
+    mass: Shared<f64>,
+    inv_mass: Shared<f64>,
+    inv_inertia: Shared<f64>,
+    material: Shared<u16>,
+}
+
+impl ParticleViews {
+    fn of(p: &mut Particles) -> Self {
+        ParticleViews {
+            pos: Shared::of(&mut p.pos),
+            vel: Shared::of(&mut p.vel),
+            omega: Shared::of(&mut p.omega),
+            force: Shared::of(&mut p.force),
+            torque: Shared::of(&mut p.torque),
+            radius: Shared::of(&mut p.radius),
+            mass: Shared::of(&mut p.mass),
+            inv_mass: Shared::of(&mut p.inv_mass),
+            inv_inertia: Shared::of(&mut p.inv_inertia),
+            material: Shared::of(&mut p.material),
+        }
+    }
+}
+
+/// The contact store's arrays as raw views, for the stages' jobs.
+struct ContactViews<S> {
+    pairs: Shared<[u32; 2]>,
+    state: Shared<S>,
+    out: Shared<PairOut>,
+    out2: Shared<PairOut>,
+    live: Shared<u8>,
+    slot: Shared<u32>,
+    first: Shared<u32>,
+    second_off: Shared<u32>,
+}
+impl<S> Clone for ContactViews<S> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<S> Copy for ContactViews<S> {}
+
+impl<S> ContactViews<S> {
+    fn of(c: &mut ContactStore<S>) -> Self {
+        ContactViews {
+            pairs: Shared::of(&mut c.pairs),
+            state: Shared::of(&mut c.state),
+            out: Shared::of(&mut c.out),
+            out2: Shared::of(&mut c.out2),
+            live: Shared::of(&mut c.live),
+            slot: Shared::of(&mut c.second_slot),
+            first: Shared::of(&mut c.first),
+            second_off: Shared::of(&mut c.second_off),
+        }
     }
 }
 
@@ -200,18 +267,8 @@ impl<S: ContactState> PairScratch<S> {
 struct PairJob<L: ContactLaw> {
     law: *const L,
     ctx: StepContext,
-    pos: Shared<DVec3>,
-    vel: Shared<DVec3>,
-    omega: Shared<DVec3>,
-    radius: Shared<f64>,
-    mass: Shared<f64>,
-    material: Shared<u16>,
-    pairs: Shared<[u32; 2]>,
-    state: Shared<L::State>,
-    out: Shared<PairOut>,
-    out2: Shared<PairOut>,
-    live: Shared<u8>,
-    slot: Shared<u32>,
+    p: ParticleViews,
+    c: ContactViews<L::State>,
 }
 unsafe impl<L: ContactLaw> Send for PairJob<L> {}
 unsafe impl<L: ContactLaw> Sync for PairJob<L> {}
@@ -226,16 +283,11 @@ impl<L: ContactLaw> PairJob<L> {
         let law = &*self.law;
         let ctx = self.ctx;
         let max_gap = law.max_gap();
-        let (pos, rad, pairs, slot) = (self.pos.slice(), self.radius.slice(), self.pairs.slice(), self.slot.slice());
-        let view = PairView {
-            pos,
-            vel: self.vel.slice(),
-            omega: self.omega.slice(),
-            radius: rad,
-            mass: self.mass.slice(),
-            material: self.material.slice(),
-        };
-        let (state, out, out2, live) = (self.state, self.out, self.out2, self.live);
+        let (p, c) = (&self.p, &self.c);
+        let (pos, rad, pairs, slot) = (p.pos.slice(), p.radius.slice(), c.pairs.slice(), c.slot.slice());
+        let view =
+            PairView { pos, vel: p.vel.slice(), omega: p.omega.slice(), radius: rad, mass: p.mass.slice(), material: p.material.slice() };
+        let (state, out, out2, live) = (c.state, c.out, c.out2, c.live);
         let PairScratch { touch, ij, st, po } = scratch;
         let mut lo = r.start;
         while lo < r.end {
@@ -297,20 +349,8 @@ struct ParticleJob<L: ContactLaw> {
     do_kick: bool,
     /// First half-kick and drift of the next step.
     continue_step: bool,
-    first: Shared<u32>,
-    second_off: Shared<u32>,
-    out: Shared<PairOut>,
-    out2: Shared<PairOut>,
-    pos: Shared<DVec3>,
-    vel: Shared<DVec3>,
-    omega: Shared<DVec3>,
-    force: Shared<DVec3>,
-    torque: Shared<DVec3>,
-    radius: Shared<f64>,
-    mass: Shared<f64>,
-    inv_mass: Shared<f64>,
-    inv_inertia: Shared<f64>,
-    material: Shared<u16>,
+    p: ParticleViews,
+    c: ContactViews<L::State>,
     punch_blocks: Shared<f64>,
     wall_state: Shared<L::State>,
     wall_out: Shared<WallOut>,
@@ -332,11 +372,11 @@ impl<L: ContactLaw> ParticleJob<L> {
         let max_gap = law.max_gap();
         let (dt, half, skin2, gscale) = (self.dt, 0.5 * self.dt, self.skin2, self.gscale);
         let (zb, rc, wall_mat, punch) = (self.bottom_z, self.die_radius, self.wall_mat, self.punch);
-        let (first, second_off, out, out2) = (self.first.slice(), self.second_off.slice(), self.out.slice(), self.out2.slice());
-        let (rad, mass, im, ii, mat) =
-            (self.radius.slice(), self.mass.slice(), self.inv_mass.slice(), self.inv_inertia.slice(), self.material.slice());
+        let (p, c) = (&self.p, &self.c);
+        let (first, second_off, out, out2) = (c.first.slice(), c.second_off.slice(), c.out.slice(), c.out2.slice());
+        let (rad, mass, im, ii, mat) = (p.radius.slice(), p.mass.slice(), p.inv_mass.slice(), p.inv_inertia.slice(), p.material.slice());
         let refp = self.ref_pos.slice();
-        let (pos, vel, om, force, torque) = (self.pos, self.vel, self.omega, self.force, self.torque);
+        let (pos, vel, om, force, torque) = (p.pos, p.vel, p.omega, p.force, p.torque);
         let (pblocks, wstate, wout) = (self.punch_blocks, self.wall_state, self.wall_out);
         let mut far = false;
         let end = r.end;
@@ -485,7 +525,7 @@ struct StepJobs<L: ContactLaw> {
 impl<L: ContactLaw> StepJobs<L> {
     /// Particles of chunk `c`.
     fn particle_range(&self, c: usize) -> std::ops::Range<usize> {
-        let n = self.particles.pos.len;
+        let n = self.particles.p.pos.len;
         c * PUNCH_BLOCK..((c + 1) * PUNCH_BLOCK).min(n)
     }
     /// Pairs whose first member is in chunk `c` (the list is sorted by first member).
@@ -493,7 +533,7 @@ impl<L: ContactLaw> StepJobs<L> {
     /// # Safety
     /// The jobs are those of a live world.
     unsafe fn pair_range(&self, c: usize) -> std::ops::Range<usize> {
-        let first = self.particles.first.slice();
+        let first = self.particles.c.first.slice();
         let r = self.particle_range(c);
         first[r.start] as usize..first[r.end] as usize
     }
@@ -536,6 +576,7 @@ impl<L: ContactLaw> World<L> {
             lost_states: 0,
             times: StageTimes::default(),
             punch_blocks: Vec::new(),
+            pair_scratch: PairScratch::new(),
             eval_only: false,
             forces_valid: false,
             needs_rebuild: true,
@@ -803,36 +844,15 @@ impl<L: ContactLaw> World<L> {
     }
 
     fn pair_job(&mut self) -> PairJob<L> {
-        let ctx = self.context();
-        let p = &mut self.particles;
-        let c = &mut self.contacts;
-        PairJob {
-            law: &self.law,
-            ctx,
-            pos: Shared::of(&mut p.pos),
-            vel: Shared::of(&mut p.vel),
-            omega: Shared::of(&mut p.omega),
-            radius: Shared::of(&mut p.radius),
-            mass: Shared::of(&mut p.mass),
-            material: Shared::of(&mut p.material),
-            pairs: Shared::of(&mut c.pairs),
-            state: Shared::of(&mut c.state),
-            out: Shared::of(&mut c.out),
-            out2: Shared::of(&mut c.out2),
-            live: Shared::of(&mut c.live),
-            slot: Shared::of(&mut c.second_slot),
-        }
+        PairJob { law: &self.law, ctx: self.context(), p: ParticleViews::of(&mut self.particles), c: ContactViews::of(&mut self.contacts) }
     }
 
     fn particle_job(&mut self, continue_step: bool) -> ParticleJob<L> {
-        let ctx = self.context();
         let n = self.particles.len();
         self.punch_blocks.resize(n.div_ceil(PUNCH_BLOCK), 0.0);
-        let p = &mut self.particles;
-        let c = &mut self.contacts;
         ParticleJob {
             law: &self.law,
-            ctx,
+            ctx: self.context(),
             dt: self.params.dt,
             skin2: 0.25 * self.params.skin * self.params.skin,
             gscale: self.params.gravity / self.params.mass_scale,
@@ -844,20 +864,8 @@ impl<L: ContactLaw> World<L> {
             // the step; `compute_forces` alone only evaluates forces
             do_kick: self.forces_valid,
             continue_step,
-            first: Shared::of(&mut c.first),
-            second_off: Shared::of(&mut c.second_off),
-            out: Shared::of(&mut c.out),
-            out2: Shared::of(&mut c.out2),
-            pos: Shared::of(&mut p.pos),
-            vel: Shared::of(&mut p.vel),
-            omega: Shared::of(&mut p.omega),
-            force: Shared::of(&mut p.force),
-            torque: Shared::of(&mut p.torque),
-            radius: Shared::of(&mut p.radius),
-            mass: Shared::of(&mut p.mass),
-            inv_mass: Shared::of(&mut p.inv_mass),
-            inv_inertia: Shared::of(&mut p.inv_inertia),
-            material: Shared::of(&mut p.material),
+            p: ParticleViews::of(&mut self.particles),
+            c: ContactViews::of(&mut self.contacts),
             punch_blocks: Shared::of(&mut self.punch_blocks),
             wall_state: Shared::of(&mut self.wall_state),
             wall_out: Shared::of(&mut self.wall_out),
@@ -867,8 +875,14 @@ impl<L: ContactLaw> World<L> {
 
     fn pair_stage(&mut self) {
         let job = self.pair_job();
+        let n = self.contacts.len();
         // SAFETY: the ranges are disjoint; the particle arrays are not written meanwhile
-        par_ranges(self.contacts.len(), 512, |r| unsafe { job.run(r, &mut PairScratch::new()) });
+        if rayon::current_num_threads() <= 1 {
+            // the single-thread step loop: the world's scratch, not a new one per step
+            unsafe { job.run(0..n, &mut self.pair_scratch) }
+        } else {
+            par_ranges(n, 512, |r| unsafe { job.run(r, &mut PairScratch::new()) });
+        }
     }
 
     /// Accumulates forces, wall contacts and gravity; then the second half-kick, and when

@@ -31,35 +31,31 @@ impl RunLock {
     pub fn acquire(run_dir: &Path) -> Result<Self> {
         std::fs::create_dir_all(run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
         let path = run_dir.join(".lock");
-        for _ in 0..3 {
+        let owner = || std::fs::read_to_string(&path).ok().and_then(|s| s.trim().parse::<u32>().ok());
+        for attempt in 0..4 {
             match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
                 Ok(mut f) => {
                     use std::io::Write;
                     writeln!(f, "{}", std::process::id()).with_context(|| format!("writing {}", path.display()))?;
                     return Ok(RunLock { path });
                 }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let owner = std::fs::read_to_string(&path).ok().and_then(|s| s.trim().parse::<u32>().ok());
-                    match owner {
-                        Some(pid) if process_alive(pid) => bail!(
-                            "{} is in use by another sinter run (process {pid}); wait for it to finish or choose another --out \
-                             (if no such run is going on, remove {})",
-                            run_dir.display(),
-                            path.display()
-                        ),
-                        // the owner is gone (or the file is being written right now: try again)
-                        _ => {
-                            if owner.is_some() {
-                                let _ = std::fs::remove_file(&path);
-                            } else {
-                                std::thread::sleep(std::time::Duration::from_millis(50));
-                                if std::fs::read_to_string(&path).ok().and_then(|s| s.trim().parse::<u32>().ok()).is_none() {
-                                    let _ = std::fs::remove_file(&path);
-                                }
-                            }
-                        }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => match owner() {
+                    Some(pid) if process_alive(pid) => bail!(
+                        "{} is in use by another sinter run (process {pid}); wait for it to finish or choose another --out \
+                         (if no such run is going on, remove {})",
+                        run_dir.display(),
+                        path.display()
+                    ),
+                    // the owner is gone: take the lock over
+                    Some(_) => {
+                        let _ = std::fs::remove_file(&path);
                     }
-                }
+                    // no pid yet: its owner may be writing it; a file still empty on the last try is stale
+                    None if attempt < 2 => std::thread::sleep(std::time::Duration::from_millis(50)),
+                    None => {
+                        let _ = std::fs::remove_file(&path);
+                    }
+                },
                 Err(e) => return Err(e).with_context(|| format!("creating {}", path.display())),
             }
         }
