@@ -228,7 +228,7 @@ fn from_card(card: &MaterialCard, temps: &[f64], dir: &Path) -> Result<Atomistic
         let law = row.law();
         let pts: Vec<ArrheniusPoint> = temps.iter().map(|&t| ArrheniusPoint { t_k: t, d_m2_s: law.eval(t), d_err_m2_s: None }).collect();
         let slug = row.boundary.trim_matches(['[', ']']).to_string();
-        let mut table = Table::new(["T_K", "D_m2_s"]);
+        let mut table = Table::new(["temperature_k", "d_m2_per_s"]);
         for p in &pts {
             table.push(vec![p.t_k, p.d_m2_s]);
         }

@@ -187,11 +187,21 @@ fn synthetic_curve(env: &Env, dir: &Path) -> Result<(Curve, String)> {
     for y in c.relative_density.iter_mut() {
         *y *= 1.0 + noise.sample(&mut rng);
     }
-    let mut text = String::from(
-        "# SYNTHETIC curve, not a measurement: made by sinterscale's DEM at D0b = 9e-5 m2/s, Q = 213 kJ/mol (the paper's\n# fitted pair), on a packing with particles.seed + 1, relative density x (1 + N(0, 0.005)); time from the start of heating.\n",
-    );
-    text.push_str(&c.to_table().to_csv());
-    atomic_write(&dir.join("measured-synthetic.csv"), text.as_bytes())?;
+    // the CSV stays plain (pandas reads it with its defaults); what it is goes in its sidecar
+    let csv = dir.join("measured-synthetic.csv");
+    sinterscale_core::io::write_sidecar(
+        &csv,
+        &serde_json::json!({
+            "synthetic": true,
+            "description": "SYNTHETIC curve, not a measurement: made by sinterscale's DEM at the paper's fitted pair, on a packing with particles.seed + 1, relative density x (1 + N(0, noise)); time from the start of heating",
+            "d0b_m2_per_s": PAPER_CALIBRATED.d0_m2_s,
+            "q_kj_per_mol": PAPER_CALIBRATED.q_kj_mol(),
+            "relative_noise": SYNTHETIC_NOISE,
+            "packing_seed": "particles.seed + 1",
+            "created_by": format!("sinter run {}", crate::code_version()),
+        }),
+    )?;
+    atomic_write(&csv, c.to_table().to_csv().as_bytes())?;
     Ok((
         c,
         "SYNTHETIC curve (this DEM at D0b = 9e-5 m²/s, Q = 213 kJ/mol, another packing, 0.5 % noise): measured-synthetic.csv".to_string(),

@@ -277,14 +277,16 @@ pub fn study(setup: &SinterSetup, cfg: &ModuliConfig, out: &Path, say: &dyn Fn(&
             "DEM die sintering at {:.1} MPa, {} K hold (sinter config {}); eq. 14 over {} s windows",
             fit_run.pressure_pa / 1e6,
             t_hold,
-            setup.press.config.display(),
+            beside(&setup.press.config, out),
             cfg.window_s
         ),
         created_by: format!("sinter moduli {}", crate::code_version()),
         material: String::new(),
         particle_radius_m: Some(r_mean),
         activation_energy_kj_mol: Some(setup.law.params.material.gb_diffusion.q_kj_mol()),
-        runs: vec![fit_run.csv.display().to_string()],
+        // relative to the table's directory: right after the stage's directory is renamed from
+        // its `.partial` name, or the run moved (issue 20)
+        runs: vec![beside(&fit_run.csv, out)],
         parameters: Default::default(),
     };
     let table = ModuliTable::from_samples(t_hold, prov, fit_run.table.clone())
@@ -439,4 +441,10 @@ mod tests {
             assert!((scaling.factor(t) / ratio - 1.0).abs() < 1e-13, "{t}: {} vs {ratio}", scaling.factor(t));
         }
     }
+}
+
+/// `path` relative to `dir` when it lies inside it (what a table or report beside it cites), else
+/// as given.
+pub(crate) fn beside(path: &Path, dir: &Path) -> String {
+    path.strip_prefix(dir).map(|p| p.display().to_string()).unwrap_or_else(|_| path.display().to_string())
 }

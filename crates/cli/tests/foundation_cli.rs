@@ -84,7 +84,7 @@ fn bad_inputs_give_clear_errors() {
         assert!(out.is_empty());
     }
     let tables = [
-        ("nocol.csv", "T_K\n1573\n", "missing column `D_m2_s`"),
+        ("nocol.csv", "T_K\n1573\n", "missing column `d_m2_per_s` (or `D_m2_s`)"),
         ("nan.csv", "T_K,D_m2_s\n1573,x\n", "nan.csv:2"),
         ("neg.csv", "T_K,D_m2_s\n-1573,1e-13\n1623,2e-13\n", "not a positive absolute temperature"),
         ("one.csv", "T_K,D_m2_s\n1573,1e-13\n", "at least 2 points"),

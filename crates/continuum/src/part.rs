@@ -684,7 +684,7 @@ pub fn write_outputs(case: &PartCase, result: &PartResult, dir: &Path) -> Result
         "height_m",
         "outer_radius_m",
         "inner_radius_m",
-        "punch_velocity_m_s",
+        "punch_velocity_m_per_s",
         "friction_iterations",
     ]);
     for h in &result.history {

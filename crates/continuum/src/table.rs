@@ -50,20 +50,24 @@ impl ModuliTable {
         self.file().to_text()
     }
 
-    /// Writes the table atomically.
+    /// Writes the table (the CSV and its sidecar `STEM.meta.toml`), each atomically.
     pub fn write(&self, path: &Path) -> Result<(), InputError> {
         self.file().write(path)
     }
 
+    /// Reads a table (the CSV and its sidecar `STEM.meta.toml`, or the one-file form); without
+    /// a `[fit]` in the header, the forms are fitted to the rows.
     pub fn read(path: &Path) -> Result<Self, InputError> {
-        let text = std::fs::read_to_string(path).map_err(|source| InputError::Read { path: path.to_path_buf(), source })?;
-        Self::parse(&text, path)
+        Self::from_file(ModuliTableFile::read(path)?, path)
     }
 
-    /// Parses the file text (errors name the file and the line or key); without a `[fit]` in the
-    /// header, the forms are fitted to the rows.
+    /// Parses the one-file form (errors name the file and the line or key); without a `[fit]`
+    /// in the header, the forms are fitted to the rows.
     pub fn parse(text: &str, file: &Path) -> Result<Self, InputError> {
-        let f = ModuliTableFile::parse(text, file)?;
+        Self::from_file(ModuliTableFile::parse(text, file)?, file)
+    }
+
+    fn from_file(f: ModuliTableFile, file: &Path) -> Result<Self, InputError> {
         let c = Checker::new(file);
         let fit = match f.fit {
             Some(fit) => fit,
@@ -216,6 +220,30 @@ mod tests {
         };
         let refit = ModuliTable::parse(&no_fit, Path::new("m.csv")).unwrap();
         assert!((refit.fit.eta_v.e - 1.0).abs() < 1e-9 && (refit.fit.eta_s.b - 2.0).abs() < 1e-9);
+    }
+
+    /// Issue 20: what `write` makes is a plain CSV (no `#` line: pandas reads it with its
+    /// defaults) with the header in `STEM.meta.toml`; `read` gives the same table back, and a
+    /// sidecar with a wrong key is refused naming the sidecar.
+    #[test]
+    fn written_tables_are_a_plain_csv_and_a_sidecar() {
+        let (_, t) = skorokhod_table();
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("moduli-table.csv");
+        t.write(&p).unwrap();
+        let csv = std::fs::read_to_string(&p).unwrap();
+        assert!(csv.starts_with("relative_density,eta_s_pa_s,eta_v_pa_s,sigma_sint_pa\n") && !csv.contains('#'), "{csv}");
+        let side = dir.path().join("moduli-table.meta.toml");
+        assert!(std::fs::read_to_string(&side).unwrap().contains("format = \"sinterscale-moduli-table\""));
+        assert_eq!(ModuliTable::read(&p).unwrap(), t);
+        let bad = std::fs::read_to_string(&side).unwrap().replace("format_version = 1", "format_version = 1\ncolour = 2");
+        std::fs::write(&side, bad).unwrap();
+        let e = ModuliTable::read(&p).unwrap_err().to_string();
+        assert!(e.contains("moduli-table.meta.toml") && e.contains("colour"), "{e}");
+        // without its sidecar, the plain CSV is refused with what is missing
+        std::fs::remove_file(&side).unwrap();
+        let e = ModuliTable::read(&p).unwrap_err().to_string();
+        assert!(e.contains("moduli-table.meta.toml"), "{e}");
     }
 
     /// Skorokhod's forms are ψ/φ forms, so both interpolations reproduce them inside the range

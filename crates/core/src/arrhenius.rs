@@ -80,25 +80,48 @@ pub fn read_points(path: &Path) -> Result<Vec<ArrheniusPoint>, InputError> {
     parse_points(&text, path)
 }
 
-/// Parses D(T) points; every row is checked (T > 0 K; D and its error positive, normal numbers)
-/// and a bad one is named by its line.
+/// The columns of a D(T) table: (name, the name before issue 20's unit convention, which is
+/// still read).
+pub const POINT_COLUMNS: [(&str, &str); 3] = [("temperature_k", "T_K"), ("d_m2_per_s", "D_m2_s"), ("d_err_m2_per_s", "D_err_m2_s")];
+
+/// Parses D(T) points (columns `temperature_k`, `d_m2_per_s` and optionally `d_err_m2_per_s`,
+/// or the older `T_K`, `D_m2_s`, `D_err_m2_s`); every row is checked (T > 0 K; D and its error
+/// positive, normal numbers) and a bad one is named by its line.
 pub fn parse_points(text: &str, file: &Path) -> Result<Vec<ArrheniusPoint>, InputError> {
-    let (t, lines) = Table::parse_csv_lines(text, file, &["T_K", "D_m2_s"], &["D_err_m2_s"])?;
-    let (it, id) = (t.column_index("T_K").expect("required"), t.column_index("D_m2_s").expect("required"));
-    let ie = t.column_index("D_err_m2_s");
+    let all: Vec<&str> = POINT_COLUMNS.iter().flat_map(|(n, o)| [*n, *o]).collect();
+    let (t, lines) = Table::parse_csv_lines(text, file, &[], &all)?;
+    // (index, the name as in the file) of a column by either name
+    let col = |k: usize| {
+        let (n, o) = POINT_COLUMNS[k];
+        t.column_index(n).map(|i| (i, n)).or_else(|| t.column_index(o).map(|i| (i, o)))
+    };
+    let header_line = text.lines().position(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#')).map_or(1, |i| i + 1);
+    let need = |k: usize| {
+        col(k).ok_or_else(|| InputError::Table {
+            file: file.to_path_buf(),
+            line: header_line,
+            message: format!(
+                "missing column `{}` (or `{}`); the header is `{}`",
+                POINT_COLUMNS[k].0,
+                POINT_COLUMNS[k].1,
+                t.columns.join(",")
+            ),
+        })
+    };
+    let ((it, tn), (id, dn), ie) = (need(0)?, need(1)?, col(2));
     let mut out = Vec::with_capacity(t.rows.len());
     for (r, &line) in t.rows.iter().zip(&lines) {
         let bad = |message: String| InputError::Table { file: file.to_path_buf(), line, message };
-        let p = ArrheniusPoint { t_k: r[it], d_m2_s: r[id], d_err_m2_s: ie.map(|i| r[i]) };
+        let p = ArrheniusPoint { t_k: r[it], d_m2_s: r[id], d_err_m2_s: ie.map(|(i, _)| r[i]) };
         if p.t_k.is_nan() || p.t_k <= 0.0 {
-            return Err(bad(format!("T_K = {} is not a positive absolute temperature (K)", fmt_num(p.t_k))));
+            return Err(bad(format!("{tn} = {} is not a positive absolute temperature (K)", fmt_num(p.t_k))));
         }
         if let Some(m) = diffusivity_problem(p.d_m2_s) {
-            return Err(bad(format!("D_m2_s = {}: {m}", fmt_num(p.d_m2_s))));
+            return Err(bad(format!("{dn} = {}: {m}", fmt_num(p.d_m2_s))));
         }
-        if let Some(e) = p.d_err_m2_s {
+        if let (Some(e), Some((_, en))) = (p.d_err_m2_s, ie) {
             if let Some(m) = diffusivity_problem(e) {
-                return Err(bad(format!("D_err_m2_s = {}: {m}", fmt_num(e))));
+                return Err(bad(format!("{en} = {}: {m}", fmt_num(e))));
             }
         }
         out.push(p);
@@ -346,6 +369,11 @@ mod tests {
         let f = Path::new("d.csv");
         let good = "T_K,D_m2_s\n1573,1e-13\n1623,2e-13\n1673,3.5e-13\n";
         assert_eq!(parse_points(good, f).unwrap().len(), 3);
+        // issue 20's names read the same points as the older ones
+        let renamed = good.replace("T_K,D_m2_s", "temperature_k,d_m2_per_s");
+        assert_eq!(parse_points(&renamed, f).unwrap(), parse_points(good, f).unwrap());
+        let e = parse_points("temperature_k\n1573\n", f).unwrap_err().to_string();
+        assert!(e.contains("d.csv:1") && e.contains("missing column `d_m2_per_s` (or `D_m2_s`)"), "{e}");
         for (from, to, line, needle) in [
             ("1623,2e-13", "1623,1e-320", 3, "D_m2_s = 1e-320: expected a positive number in m²/s above 2.2e-308"),
             ("1623,2e-13", "1623,0", 3, "D_m2_s = 0: expected a positive number"),

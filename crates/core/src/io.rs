@@ -76,7 +76,97 @@ pub fn write_json<T: Serialize + ?Sized>(path: &Path, value: &T) -> Result<(), I
     atomic_write(path, s.as_bytes())
 }
 
-/// A numeric table whose column names carry their units (`time_s`, `relative_density`).
+/// Columns whose values are names (categories), not numbers: the column, and its names in the
+/// order of their codes. [`Table`] keeps the code (0, 1, …) in memory and writes the name, so
+/// that a CSV reader sees `hold`, not `2`; the reader takes the name (or, in older files, the
+/// code) back. The vocabulary is part of the output format (docs/outputs.md).
+pub const CATEGORIES: &[(&str, &[&str])] = &[
+    // the hot press's stage of each row (dem hot_press: 0 cold pressing, then the thermal cycle)
+    ("stage", &["pressing", "heating", "hold", "cooling"]),
+    // `sinter dem press`: settling under gravity, then the punch
+    ("phase", &["settling", "pressing"]),
+];
+
+/// The names of a categorical column, if `column` is one.
+pub fn category_names(column: &str) -> Option<&'static [&'static str]> {
+    CATEGORIES.iter().find(|(c, _)| *c == column).map(|(_, n)| *n)
+}
+
+/// The unit suffixes of column names (docs/outputs.md): the quantity in snake case, then its
+/// unit in lower case, `_per_` for a quotient and a digit for a power (`time_s`,
+/// `temperature_k`, `d_m2_per_s`, `strain_rate_z_per_s`, `eta_s_pa_s`, `msd_a2`); a column
+/// without a unit suffix is dimensionless or a count.
+pub const UNIT_SUFFIXES: &[&str] = &[
+    "_s",
+    "_ps",
+    "_k",
+    "_m",
+    "_a",
+    "_a2",
+    "_a3",
+    "_m2",
+    "_pa",
+    "_pa_s",
+    "_bar",
+    "_n",
+    "_j",
+    "_ev",
+    "_kg",
+    "_per_s",
+    "_m_per_s",
+    "_m2_per_s",
+    "_m3_per_s",
+    "_kj_per_mol",
+    "_j_per_m2",
+];
+
+/// Whether a column name follows the output convention: lower-case ASCII letters, digits and
+/// underscores only (no brackets, spaces, `/`, `^` or non-ASCII units such as `Å`), not
+/// starting with a digit, and no unit written the old ways (`_1_s`, `_m_s`, `_m2_s`).
+pub fn column_name_problem(name: &str) -> Option<String> {
+    if name.is_empty() {
+        return Some("an empty column name".into());
+    }
+    if let Some(c) = name.chars().find(|c| !(c.is_ascii_lowercase() || c.is_ascii_digit() || *c == '_')) {
+        return Some(format!("`{name}`: `{c}` is not a lower-case letter, digit or `_` (units are suffixes: `time_s`, `d_m2_per_s`)"));
+    }
+    if name.starts_with(|c: char| c.is_ascii_digit()) || name.starts_with('_') || name.ends_with('_') || name.contains("__") {
+        return Some(format!("`{name}`: not a snake-case name"));
+    }
+    for old in ["_1_s", "_m_s", "_m2_s", "_m3_s"] {
+        if name.ends_with(old) || name.contains(&format!("{old}_")) {
+            return Some(format!("`{name}`: the unit `{old}` is written `_per_s` style (`_1_s` → `_per_s`, `_m2_s` → `_m2_per_s`)"));
+        }
+    }
+    None
+}
+
+fn check_columns(columns: &[String]) {
+    for c in columns {
+        if let Some(p) = column_name_problem(c) {
+            panic!("a CSV column outside the output convention (docs/outputs.md): {p}");
+        }
+    }
+}
+
+/// The sidecar of a CSV file: `DIR/STEM.meta.toml` beside `DIR/STEM.csv`. A CSV we write has no
+/// comment lines (pandas' `read_csv` reads it with its defaults); what it needs to be understood
+/// (format, provenance, where a synthetic curve came from) is in the sidecar.
+pub fn sidecar_path(csv: &Path) -> PathBuf {
+    let stem = csv.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    csv.with_file_name(format!("{stem}.meta.toml"))
+}
+
+/// Writes `value` as the TOML sidecar of `csv` ([`sidecar_path`]), atomically.
+pub fn write_sidecar<T: Serialize>(csv: &Path, value: &T) -> Result<PathBuf, InputError> {
+    let path = sidecar_path(csv);
+    let text = toml::to_string(value).map_err(|e| write_err(&path, std::io::Error::other(e)))?;
+    atomic_write(&path, text.as_bytes())?;
+    Ok(path)
+}
+
+/// A numeric table whose column names carry their units (`time_s`, `relative_density`); the
+/// columns of [`CATEGORIES`] hold a name's code and are written as the name.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Table {
     pub columns: Vec<String>,
@@ -106,13 +196,22 @@ impl Table {
     }
 
     /// CSV text: header, then rows in shortest round-trip formatting (`{:e}` keeps every bit).
+    /// Panics on a column name outside the convention (a programming error: every table we
+    /// write follows it, docs/outputs.md).
     pub fn to_csv(&self) -> String {
+        check_columns(&self.columns);
         let mut s = self.columns.join(",");
         s.push('\n');
+        let names: Vec<Option<&[&str]>> = self.columns.iter().map(|c| category_names(c)).collect();
         for r in &self.rows {
             // NaN is a value not defined for this row (no punch while settling): an empty cell,
             // never the text NaN (issue 13); the reader gives it back as NaN
-            let cells: Vec<String> = r.iter().map(|v| if v.is_nan() { String::new() } else { fmt_num(*v) }).collect();
+            let cell = |(v, names): (&f64, &Option<&[&str]>)| match names {
+                Some(n) if v.fract() == 0.0 && *v >= 0.0 && (*v as usize) < n.len() => n[*v as usize].to_string(),
+                _ if v.is_nan() => String::new(),
+                _ => fmt_num(*v),
+            };
+            let cells: Vec<String> = r.iter().zip(&names).map(cell).collect();
             s.push_str(&cells.join(","));
             s.push('\n');
         }
@@ -172,7 +271,17 @@ impl Table {
                     row.push(f64::NAN);
                     continue;
                 }
-                let v: f64 = cell.parse().map_err(|_| err(ln + 1, format!("column `{}`: \"{cell}\" is not a number", columns[c])))?;
+                if let Some(k) = category_names(&columns[c]).and_then(|n| n.iter().position(|n| n == cell)) {
+                    row.push(k as f64);
+                    continue;
+                }
+                let v: f64 = cell.parse().map_err(|_| {
+                    let expected = match category_names(&columns[c]) {
+                        Some(n) => format!("one of {}", n.join(", ")),
+                        None => "a number".to_string(),
+                    };
+                    err(ln + 1, format!("column `{}`: \"{cell}\" is not {expected}", columns[c]))
+                })?;
                 if !v.is_finite() {
                     return Err(err(ln + 1, format!("column `{}`: {cell} is not finite", columns[c])));
                 }
@@ -248,7 +357,9 @@ impl RecordTable {
         self.rows.push(row);
     }
 
+    /// The CSV text; panics on a column name outside the convention, as [`Table::to_csv`].
     pub fn to_csv(&self) -> String {
+        check_columns(&self.columns);
         let mut s = self.columns.join(",");
         s.push('\n');
         for r in &self.rows {
@@ -320,10 +431,10 @@ mod tests {
 
     #[test]
     fn csv_round_trip_is_exact() {
-        let mut t = Table::new(["T_K", "D_m2_s"]);
+        let mut t = Table::new(["temperature_k", "d_m2_per_s"]);
         t.push(vec![1573.0, 1.234_567_890_123e-13]);
         t.push(vec![0.1 + 0.2, -3.0e-300]);
-        let back = Table::parse_csv(&t.to_csv(), Path::new("x.csv"), &["T_K", "D_m2_s"], &[]).unwrap();
+        let back = Table::parse_csv(&t.to_csv(), Path::new("x.csv"), &["temperature_k", "d_m2_per_s"], &[]).unwrap();
         assert_eq!(back, t);
     }
 
@@ -346,7 +457,7 @@ mod tests {
 
     #[test]
     fn record_table_cells_keep_their_formats() {
-        let mut t = RecordTable::new(["system", "T [K]", "species", "d", "D [m^2/s]", "plateau", "delta_D"]);
+        let mut t = RecordTable::new(["system", "temperature_k", "species", "d", "d_m2_per_s", "plateau_a2", "delta_d_m3_per_s"]);
         t.push(vec![
             Cell::Name("[100-110]".into()),
             Cell::Num(1573.0),
@@ -367,7 +478,7 @@ mod tests {
         ]);
         assert_eq!(
             t.to_csv(),
-            "system,T [K],species,d,D [m^2/s],plateau,delta_D\n\"[100-110]\",1573,all,2,1.25e-13,3e-1,\n\"a \"\"b\"\"\",0.30000000000000004,\"x,y\",-3,0e0,1.7976931348623157e308,2.5e-22\n"
+            "system,temperature_k,species,d,d_m2_per_s,plateau_a2,delta_d_m3_per_s\n\"[100-110]\",1573,all,2,1.25e-13,3e-1,\n\"a \"\"b\"\"\",0.30000000000000004,\"x,y\",-3,0e0,1.7976931348623157e308,2.5e-22\n"
         );
     }
 
@@ -384,5 +495,60 @@ mod tests {
         assert!(e.to_string().contains("1 cells, expected 2"), "{e}");
         let e = Table::parse_csv("# only a comment\n", f, &["T_K"], &[]).unwrap_err();
         assert!(e.to_string().contains("empty table"), "{e}");
+    }
+
+    /// Issue 20: a categorical column is written as names (pandas reads `hold`, not 2) and read
+    /// back to the same codes; an old file with the codes still reads; a wrong name is refused
+    /// with the names expected.
+    #[test]
+    fn categories_are_written_as_names_and_read_back() {
+        let mut t = Table::new(["stage", "time_s"]);
+        for (k, time) in [(0.0, 0.0), (1.0, 30.0), (2.0, 5400.0), (3.0, 7000.0)] {
+            t.push(vec![k, time]);
+        }
+        let csv = t.to_csv();
+        assert_eq!(csv, "stage,time_s\npressing,0\nheating,30\nhold,5400\ncooling,7000\n");
+        let f = Path::new("s.csv");
+        assert_eq!(Table::parse_csv(&csv, f, &["stage", "time_s"], &[]).unwrap(), t);
+        let old = Table::parse_csv("stage,time_s\n2,1\n", f, &["stage", "time_s"], &[]).unwrap();
+        assert_eq!(old.rows, vec![vec![2.0, 1.0]]);
+        let e = Table::parse_csv("stage,time_s\nsoak,1\n", f, &["stage", "time_s"], &[]).unwrap_err().to_string();
+        assert!(e.contains("s.csv:2") && e.contains("one of pressing, heating, hold, cooling"), "{e}");
+    }
+
+    #[test]
+    fn column_names_follow_the_unit_convention() {
+        for good in [
+            "time_s",
+            "temperature_k",
+            "d_inst_m2_per_s",
+            "strain_rate_z_per_s",
+            "eta_s_pa_s",
+            "msd_gb_all_a2",
+            "relative_density",
+            "stage",
+        ] {
+            assert_eq!(column_name_problem(good), None, "{good}");
+        }
+        for bad in ["T [K]", "D_avg [m^2/s]", "temp_K", "strain_rate_z_1_s", "punch_velocity_m_s", "d0b_m2_s", "plateau_Å2", "", "2theta"]
+        {
+            assert!(column_name_problem(bad).is_some(), "{bad}");
+        }
+    }
+
+    #[test]
+    #[should_panic(expected = "outside the output convention")]
+    fn a_table_outside_the_convention_is_not_written() {
+        let _ = Table::new(["T [K]"]).to_csv();
+    }
+
+    #[test]
+    fn a_sidecar_sits_beside_its_csv() {
+        assert_eq!(sidecar_path(Path::new("run/05-moduli/moduli-table.csv")), Path::new("run/05-moduli/moduli-table.meta.toml"));
+        let dir = tempfile::tempdir().unwrap();
+        let csv = dir.path().join("c.csv");
+        let p = write_sidecar(&csv, &serde_json::json!({ "source": "dem", "d0b_m2_s": 9e-5 })).unwrap();
+        let back: toml::Value = toml::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+        assert_eq!(back["source"].as_str(), Some("dem"));
     }
 }

@@ -5,9 +5,11 @@
 //! (`sinterscale_continuum::moduli::fit_moduli`).
 //!
 //!
-//! One CSV file. The lines before the column header all start with `# ` and, with that prefix
-//! removed, form a TOML document (the header); then comes a plain CSV table that any CSV tool
-//! skipping `#` comments can read:
+//! What sinterscale writes: a plain CSV `STEM.csv` (a header row, then numbers: `pandas.read_csv`
+//! reads it with its defaults) and its sidecar `STEM.meta.toml`, the TOML header below without
+//! the `# ` prefixes. The reader also takes the one-file form, for tables typed by hand: the
+//! lines before the column header all start with `# ` and, with that prefix removed, form the
+//! TOML header; then comes the CSV:
 //!
 //! ```text
 //! # format = "sinterscale-moduli-table"
@@ -31,6 +33,9 @@
 //! 0.62,4.1e11,1.2e12,5.7e5
 //! ...
 //! ```
+//!
+//! A CSV with a sidecar must not also have a `# ` header (the sidecar is read only for a CSV
+//! without one).
 //!
 //! A free-text remark in the header is a TOML comment, i.e. `# # remark`. Rows: relative
 //! density strictly increasing in (0, 1); η_s, η_v > 0; σ_sint ≥ 0. `[fit]` is optional: when
@@ -159,27 +164,24 @@ pub struct ModuliTableFile {
 }
 
 impl ModuliTableFile {
-    /// The file text (TOML header as `# ` lines, then the CSV).
-    pub fn to_text(&self) -> String {
-        let header = Header {
+    fn header(&self) -> Header {
+        Header {
             format: FORMAT.into(),
             format_version: FORMAT_VERSION,
             reference_temperature_k: self.reference_temperature_k,
             provenance: self.provenance.clone(),
             fit: self.fit,
-        };
-        let toml_text = toml::to_string(&header).expect("a moduli-table header always serialises");
-        let mut s = String::new();
-        for line in toml_text.lines() {
-            if line.is_empty() {
-                s.push_str("#\n");
-            } else {
-                s.push_str("# ");
-                s.push_str(line);
-                s.push('\n');
-            }
         }
-        s.push_str(&COLUMNS.join(","));
+    }
+
+    /// The header as TOML: what the sidecar `STEM.meta.toml` holds.
+    pub fn header_toml(&self) -> String {
+        toml::to_string(&self.header()).expect("a moduli-table header always serialises")
+    }
+
+    /// The samples as a plain CSV (a header row, then numbers): `pandas.read_csv` reads it.
+    pub fn csv_text(&self) -> String {
+        let mut s = COLUMNS.join(",");
         s.push('\n');
         for r in &self.samples {
             let cells = [r.relative_density, r.eta_s_pa_s, r.eta_v_pa_s, r.sigma_sint_pa].map(fmt_num);
@@ -189,17 +191,44 @@ impl ModuliTableFile {
         s
     }
 
-    /// Writes the file atomically.
-    pub fn write(&self, path: &Path) -> Result<(), InputError> {
-        atomic_write(path, self.to_text().as_bytes())
+    /// The one-file form (TOML header as `# ` lines, then the CSV), which [`Self::parse`] reads:
+    /// for a table typed by hand or sent as one file.
+    pub fn to_text(&self) -> String {
+        let mut s = String::new();
+        for line in self.header_toml().lines() {
+            if line.is_empty() {
+                s.push_str("#\n");
+            } else {
+                s.push_str("# ");
+                s.push_str(line);
+                s.push('\n');
+            }
+        }
+        s.push_str(&self.csv_text());
+        s
     }
 
+    /// Writes `PATH` (the plain CSV) and its sidecar `STEM.meta.toml` (the header), each
+    /// atomically; the sidecar first, so that a CSV never stands without its header.
+    pub fn write(&self, path: &Path) -> Result<(), InputError> {
+        atomic_write(&crate::io::sidecar_path(path), self.header_toml().as_bytes())?;
+        atomic_write(path, self.csv_text().as_bytes())
+    }
+
+    /// Reads a table: `PATH` with its sidecar `STEM.meta.toml` when there is one (what
+    /// [`Self::write`] makes), else the one-file form with the `# ` header.
     pub fn read(path: &Path) -> Result<Self, InputError> {
-        let text = std::fs::read_to_string(path).map_err(|source| InputError::Read { path: path.to_path_buf(), source })?;
+        let read = |p: &Path| std::fs::read_to_string(p).map_err(|source| InputError::Read { path: p.to_path_buf(), source });
+        let text = read(path)?;
+        let sidecar = crate::io::sidecar_path(path);
+        if sidecar.is_file() && !text.trim_start().starts_with('#') {
+            let header: Header = parse_toml(&read(&sidecar)?, &sidecar)?;
+            return Self::from_parts(header, &sidecar, &text, path);
+        }
         Self::parse(&text, path)
     }
 
-    /// Parses the file text; errors name the file and the line or key.
+    /// Parses the one-file form; errors name the file and the line or key.
     pub fn parse(text: &str, file: &Path) -> Result<Self, InputError> {
         let mut header_text = String::new();
         for (i, line) in text.lines().enumerate() {
@@ -222,11 +251,19 @@ impl ModuliTableFile {
         if header_text.trim().is_empty() {
             return Err(InputError::File {
                 file: file.to_path_buf(),
-                message: format!("no header: a moduli table starts with `# format = \"{FORMAT}\"` and the other `# ` header lines"),
+                message: format!(
+                    "no header: a moduli table has its header in `{}` beside it, or starts with `# format = \"{FORMAT}\"` and the other `# ` header lines",
+                    crate::io::sidecar_path(file).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+                ),
             });
         }
         let header: Header = parse_toml(&header_text, file)?;
-        let c = Checker::new(file);
+        Self::from_parts(header, file, text, file)
+    }
+
+    /// The header (read from `header_file`) and the CSV text of `file`, checked.
+    fn from_parts(header: Header, header_file: &Path, text: &str, file: &Path) -> Result<Self, InputError> {
+        let c = Checker::new(header_file);
         if header.format != FORMAT {
             return Err(c.invalid("format", format!("\"{}\" is not a moduli table; expected \"{FORMAT}\"", header.format)));
         }

@@ -42,7 +42,7 @@ pub struct Thermo {
 
 impl Thermo {
     pub const CSV_HEADER: &'static str =
-        "step,time_ps,temp_K,pe_eV,ke_eV,etotal_eV,press_bar,pxx_bar,pyy_bar,pzz_bar,lx_A,ly_A,lz_A,vol_A3,econserve_eV";
+        "step,time_ps,temperature_k,pe_ev,ke_ev,etotal_ev,press_bar,pxx_bar,pyy_bar,pzz_bar,lx_a,ly_a,lz_a,volume_a3,econserve_ev";
     pub fn csv_row(&self) -> String {
         use sinterscale_core::io::fmt_num as f;
         format!(

@@ -201,7 +201,7 @@ def test_md_run_conserves_energy_and_its_files_agree(potential):
         steps = int(round(0.2 / dt))
         cfg = {**MD, "potential": {"file": str(potential)}, "stage": nve(dt, steps, dump_every=steps // 2, dump_file="traj.dump")}
         runs[dt] = ss.md_run(cfg, out=f"md-{dt}")
-    exc = {dt: np.abs(r["etotal_eV"] - r["etotal_eV"][0]).max() for dt, r in runs.items()}
+    exc = {dt: np.abs(r["etotal_ev"] - r["etotal_ev"][0]).max() for dt, r in runs.items()}
     assert exc[0.001] / 128 < 1e-4
     assert 3.0 < exc[0.001] / exc[0.0005] < 5.5, exc
 
@@ -219,7 +219,7 @@ def test_md_run_conserves_energy_and_its_files_agree(potential):
         pbc=True,
     )
     atoms.calc = EAMCalculator(potential)
-    assert abs(atoms.get_potential_energy() / r["pe_eV"][-1] - 1) < 1e-10
+    assert abs(atoms.get_potential_energy() / r["pe_ev"][-1] - 1) < 1e-10
 
     traj = io.read_dumps(r.out_dir / "traj.dump")
     assert list(traj.timesteps) == [0, 100, 200] and traj.elements[:2] == ["Ni", "Al"]

@@ -13,14 +13,14 @@ pub enum Cmd {
     #[command(verbatim_doc_comment)]
     /// Fit D(T) = D0 exp(-Q/(R T)) to a CSV table by weighted least squares on ln D vs 1/T.
     ///
-    /// The table has a header row with columns T_K and D_m2_s, and optionally D_err_m2_s (the
+    /// The table has a header row with columns temperature_k and d_m2_per_s, and optionally d_err_m2_per_s (the
     /// standard error of D; then the fit is weighted and its errors are absolute). Lines starting
     /// with # are comments. Writes OUT/arrhenius_fit.json and the plot OUT/arrhenius.{png,svg}.
     ///
     /// Example: sinter arrhenius eval --d0 3.66e-7 --q-kj-mol 208 --t-k 1573,1623,1673 --csv gb.csv
     ///          sinter arrhenius fit gb.csv --out fit-gb
     Fit {
-        /// CSV file with columns T_K, D_m2_s[, D_err_m2_s].
+        /// CSV file with columns temperature_k, d_m2_per_s[, d_err_m2_per_s] (or the older T_K, D_m2_s, D_err_m2_s).
         data: PathBuf,
         /// Output directory for the plot and the JSON result.
         #[arg(long, default_value = "arrhenius-fit")]
@@ -50,7 +50,7 @@ pub enum Cmd {
         /// Temperatures in K (comma-separated or repeated).
         #[arg(long = "t-k", required = true, value_delimiter = ',', num_args = 1..)]
         t_k: Vec<f64>,
-        /// Also write the values as a CSV table (T_K, D_m2_s), which `fit` reads.
+        /// Also write the values as a CSV table (temperature_k, d_m2_per_s), which `fit` reads.
         #[arg(long)]
         csv: Option<PathBuf>,
     },
@@ -77,7 +77,7 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
             for &t in &t_k {
                 anyhow::ensure!(t.is_finite() && t > 0.0, "--t-k {t}: expected an absolute temperature > 0 K");
             }
-            let mut table = Table::new(["T_K", "D_m2_s"]);
+            let mut table = Table::new(["temperature_k", "d_m2_per_s"]);
             let mut text =
                 format!("D0 = {:.6e} m²/s, Q = {:.4} kJ/mol\n{:>10}  {:>14}\n", law.d0_m2_s, law.q_kj_mol(), "T [K]", "D [m²/s]");
             for &t in &t_k {
@@ -100,7 +100,7 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
     Ok(())
 }
 
-/// Reads T_K, D_m2_s[, D_err_m2_s] points (every row checked, errors name the line).
+/// Reads temperature_k, d_m2_per_s[, d_err_m2_per_s] points (every row checked, errors name the line).
 pub fn read_points(path: &Path) -> Result<Vec<ArrheniusPoint>> {
     Ok(arrhenius::read_points(path)?)
 }

@@ -53,10 +53,10 @@ pub(super) fn analyse(
     let lz = md.sys.bx.len[2];
     let masks = species_masks(md);
     let mut series = Vec::new();
-    let mut table = Table::new(vec!["lag [ps]".to_string()]);
+    let mut table = Table::new(vec!["lag_ps".to_string()]);
     let mut curves: Vec<Vec<f64>> = Vec::new();
     let mut push = |label: &str, s: Series, c: &crate::msd::MsdCurve| {
-        table.columns.push(format!("msd_{label} [Å^2]"));
+        table.columns.push(format!("msd_{}_a2", label.to_lowercase()));
         if curves.is_empty() {
             curves.push(c.lag_ps.clone());
         }

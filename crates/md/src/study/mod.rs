@@ -242,7 +242,7 @@ window_ps = [0.05, 0.2]
         }
         assert_eq!(card.gb_diffusion, MaterialCard::builtin("NiAl").unwrap().gb_diffusion);
         let csv = std::fs::read_to_string(out.join("d_per_t.csv")).unwrap();
-        assert!(csv.starts_with("system,T [K],species,region,d,D_inst [m^2/s]"));
+        assert!(csv.starts_with("system,temperature_k,species,region,d,d_inst_m2_per_s"));
         assert_eq!(csv.lines().count(), 1 + 2 * 6);
         // 0.8 ps of MD is all vibration: the window is flagged, and so is the fit.
         assert!(csv.lines().skip(1).all(|l| l.contains(",not_reached,")), "{csv}");

@@ -66,7 +66,7 @@ const COLUMNS: [&str; 19] = [
     "phase",
     "time_s",
     "punch_height_m",
-    "punch_velocity_m_s",
+    "punch_velocity_m_per_s",
     "punch_force_n",
     "axial_stress_pa",
     "bottom_stress_pa",
