@@ -92,7 +92,7 @@ impl Stage for Calibration {
             Some(p) => (Curve::read_csv(p)?, format!("measured curve {}", p.display())),
             None => synthetic_curve(env, dir)?,
         };
-        let mut setup = case.dem.setup(dir, "sinter.toml", &dir.join("press"), 0)?;
+        let mut setup = case.dem.setup_inner(dir, "sinter.toml", &dir.join("press"), 0)?;
         setup.law.params.material.gb_diffusion = start;
         let k = case.calibration_specimens();
         let base_seed = case.dem.config.particles.seed;
@@ -102,7 +102,7 @@ impl Stage for Calibration {
             let s = if j == 0 {
                 setup.clone()
             } else {
-                case.dem.setup(dir, &format!("sinter-specimen-{j}.toml"), &dir.join(format!("press-{j}")), 1000 * j)?
+                case.dem.setup_inner(dir, &format!("sinter-specimen-{j}.toml"), &dir.join(format!("press-{j}")), 1000 * j)?
             };
             let pressed = pool.install(|| hot_press::press_stage(&s, &mut |_m: &str| {}))?;
             specimens.push(Specimen { seed: base_seed + 1000 * j, pressed });
@@ -177,7 +177,7 @@ impl Stage for Calibration {
 
 /// The synthetic curve (see the module doc), written as `measured-synthetic.csv`.
 fn synthetic_curve(env: &Env, dir: &Path) -> Result<(Curve, String)> {
-    let mut s = env.case.dem.setup(dir, "synthetic-sinter.toml", &dir.join("synthetic"), 1)?;
+    let mut s = env.case.dem.setup_inner(dir, "synthetic-sinter.toml", &dir.join("synthetic"), 1)?;
     s.law.params.material.gb_diffusion = PAPER_CALIBRATED;
     (env.say)("calibration: making the synthetic measured curve (DEM at D0b = 9e-5 m²/s, Q = 213 kJ/mol, another packing, 0.5 % noise)");
     let sum = env.pool.install(|| hot_press::run(&s, &mut |_m: &str| {}))?;

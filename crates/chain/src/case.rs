@@ -170,7 +170,21 @@ impl DemSpecimen {
     /// A copy of the config writing into `out_dir`, with the packing seed moved by `seed_offset`,
     /// recorded as `dir/name` (the record is the config the run is checked and run with).
     pub fn setup(&self, dir: &Path, name: &str, out_dir: &Path, seed_offset: u64) -> Result<SinterSetup> {
+        self.setup_with(dir, name, out_dir, seed_offset, false)
+    }
+
+    /// [`Self::setup`] for a stage's many inner runs (calibration, moduli): unless the config
+    /// sets `vtk_every_s`, VTK frames only at the start of heating, the start of the hold and the
+    /// end (50 frames for each of 20 runs would be most of a run directory).
+    pub fn setup_inner(&self, dir: &Path, name: &str, out_dir: &Path, seed_offset: u64) -> Result<SinterSetup> {
+        self.setup_with(dir, name, out_dir, seed_offset, true)
+    }
+
+    fn setup_with(&self, dir: &Path, name: &str, out_dir: &Path, seed_offset: u64, inner: bool) -> Result<SinterSetup> {
         let mut cfg = self.config.clone();
+        if inner {
+            cfg.sinter.get_or_insert_with(Default::default).vtk_every_s.get_or_insert(0.0);
+        }
         cfg.output.dir = out_dir.to_path_buf();
         cfg.particles.seed += seed_offset;
         let record = dir.join(name);

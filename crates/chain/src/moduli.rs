@@ -59,7 +59,7 @@ impl Stage for Moduli {
 
     fn run(env: &Env, card: &MaterialCard, dir: &Path) -> Result<ModuliOut> {
         let case = env.case;
-        let mut s = case.dem.setup(dir, "sinter.toml", &dir.join("runs"), 0)?;
+        let mut s = case.dem.setup_inner(dir, "sinter.toml", &dir.join("runs"), 0)?;
         s.law.params.material.gb_diffusion = card.gb_diffusion.law();
         s.sweep = case.moduli_pressures();
         // The end of heating (from 150 K below the hold) joins the hold, normalised to the hold

@@ -7,6 +7,7 @@
 use crate::error::InputError;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
@@ -57,6 +58,10 @@ pub struct Figure {
     pub series: Vec<Series>,
     pub size: (u32, u32),
 }
+
+/// The legend's row height and its padding, px.
+const LEGEND_ROW: u32 = 22;
+const LEGEND_PAD: u32 = 10;
 
 const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
@@ -122,13 +127,57 @@ impl Figure {
         (pad(xr), pad(yr))
     }
 
+    /// The legend's rows: one per labelled series, below the chart (never over the data).
+    fn legend_rows(&self) -> usize {
+        self.series.iter().filter(|s| !s.label.is_empty()).count()
+    }
+
+    /// The image size: the chart keeps `size`; the legend below it adds its rows.
+    pub fn image_size(&self) -> (u32, u32) {
+        let rows = self.legend_rows() as u32;
+        (self.size.0, self.size.1 + if rows > 0 { LEGEND_PAD + LEGEND_ROW * rows } else { 0 })
+    }
+
+    /// The title in lines that fit the width: the font shrinks from 22 to 16 px, then the title
+    /// breaks at spaces (a cut title was issue 20's complaint about the DEM plots).
+    fn title_lines<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> (Vec<String>, u32) {
+        let width = self.size.0.saturating_sub(30);
+        let fits = |t: &str, px: u32| {
+            root.estimate_text_size(t, &TextStyle::from(("sans-serif", px).into_font())).map_or(true, |(w, _)| w <= width)
+        };
+        for px in (16..=22).rev().step_by(2) {
+            if fits(&self.title, px) {
+                return (vec![self.title.clone()], px);
+            }
+        }
+        let px = 16;
+        let mut lines: Vec<String> = Vec::new();
+        for word in self.title.split(' ') {
+            match lines.last_mut() {
+                Some(l) if fits(&format!("{l} {word}"), px) => {
+                    l.push(' ');
+                    l.push_str(word);
+                }
+                _ => lines.push(word.to_string()),
+            }
+        }
+        (lines, px)
+    }
+
     fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String> {
         let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
         root.fill(&WHITE).map_err(e)?;
+        let (lines, px) = self.title_lines(&root);
+        let title_h = 12 + lines.len() as u32 * (px + 6);
+        let (top, rest) = root.split_vertically(title_h);
+        for (k, l) in lines.iter().enumerate() {
+            let style = TextStyle::from(("sans-serif", px).into_font()).pos(Pos::new(HPos::Center, VPos::Top));
+            top.draw(&Text::new(l.clone(), (self.size.0 as i32 / 2, 8 + k as i32 * (px as i32 + 6)), style)).map_err(e)?;
+        }
+        let (chart_area, legend_area) = rest.split_vertically(self.size.1.saturating_sub(title_h));
         let data = self.transformed();
         let ((x0, x1), (y0, y1)) = Self::ranges(&data);
-        let mut chart = ChartBuilder::on(&root)
-            .caption(&self.title, ("sans-serif", 22))
+        let mut chart = ChartBuilder::on(&chart_area)
             .margin(15)
             .x_label_area_size(45)
             .y_label_area_size(80)
@@ -148,36 +197,45 @@ impl Figure {
             .light_line_style(RGBColor(235, 235, 235))
             .draw()
             .map_err(e)?;
+        let mut row = 0;
         for (k, (s, pts)) in self.series.iter().zip(&data).enumerate() {
             let c = PALETTE[s.color.unwrap_or(k) % PALETTE.len()];
-            let legend = move |(x, y): (i32, i32)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3));
             match s.style {
                 Style::Line | Style::LinePoints => {
-                    let a = chart.draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2))).map_err(e)?;
-                    a.label(s.label.clone()).legend(legend);
+                    chart.draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2))).map_err(e)?;
                     if s.style == Style::LinePoints {
                         chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, c.filled()))).map_err(e)?;
                     }
                 }
                 Style::Dashed => {
-                    let a = chart.draw_series(DashedLineSeries::new(pts.iter().copied(), 8, 5, c.stroke_width(2))).map_err(e)?;
-                    a.label(s.label.clone()).legend(legend);
+                    chart.draw_series(DashedLineSeries::new(pts.iter().copied(), 8, 5, c.stroke_width(2))).map_err(e)?;
                 }
                 Style::Points => {
-                    let a = chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, c.filled()))).map_err(e)?;
-                    a.label(s.label.clone()).legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
+                    chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, c.filled()))).map_err(e)?;
                 }
             }
-        }
-        if self.series.iter().any(|s| !s.label.is_empty()) {
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 15))
-                .position(SeriesLabelPosition::UpperRight)
-                .draw()
-                .map_err(e)?;
+            if s.label.is_empty() {
+                continue;
+            }
+            // the legend row: the series' mark, then its label, below the x axis
+            let y = (LEGEND_PAD / 2 + LEGEND_ROW * row + LEGEND_ROW / 2) as i32;
+            let x = 95;
+            match s.style {
+                Style::Line => legend_area.draw(&PathElement::new(vec![(x, y), (x + 28, y)], c.stroke_width(3))).map_err(e)?,
+                Style::Dashed => {
+                    for a in [x, x + 12, x + 24] {
+                        legend_area.draw(&PathElement::new(vec![(a, y), (a + 6, y)], c.stroke_width(3))).map_err(e)?;
+                    }
+                }
+                Style::LinePoints => {
+                    legend_area.draw(&PathElement::new(vec![(x, y), (x + 28, y)], c.stroke_width(3))).map_err(e)?;
+                    legend_area.draw(&Circle::new((x + 14, y), 4, c.filled())).map_err(e)?;
+                }
+                Style::Points => legend_area.draw(&Circle::new((x + 14, y), 4, c.filled())).map_err(e)?,
+            }
+            let style = TextStyle::from(("sans-serif", 15).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
+            legend_area.draw(&Text::new(s.label.clone(), (x + 40, y), style)).map_err(e)?;
+            row += 1;
         }
         root.present().map_err(e)?;
         Ok(())
@@ -187,7 +245,7 @@ impl Figure {
     pub fn to_svg(&self) -> Result<String, String> {
         register_font();
         let mut s = String::new();
-        self.draw(SVGBackend::with_string(&mut s, self.size).into_drawing_area())?;
+        self.draw(SVGBackend::with_string(&mut s, self.image_size()).into_drawing_area())?;
         Ok(s)
     }
 
@@ -201,7 +259,7 @@ impl Figure {
         std::fs::create_dir_all(&dir).map_err(|e| InputError::Write { path: dir.clone(), source: e })?;
         // The bitmap backend picks its encoder from the extension, so the temporary keeps `.png`.
         let tmp = dir.join(format!(".{}.tmp-{}.png", png.file_stem().unwrap_or_default().to_string_lossy(), std::process::id()));
-        let r = self.draw(BitMapBackend::new(&tmp, self.size).into_drawing_area());
+        let r = self.draw(BitMapBackend::new(&tmp, self.image_size()).into_drawing_area());
         if let Err(m) = r {
             let _ = std::fs::remove_file(&tmp);
             return Err(fail(&png, m));
@@ -242,11 +300,34 @@ mod tests {
         let (png, svg) = f.save(&dir.path().join("fig")).unwrap();
         let bytes = std::fs::read(&png).unwrap();
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "PNG signature");
-        // IHDR: width and height as set.
+        // IHDR: the width as set; the height the chart's 600 px and the legend's 3 rows below it
         assert_eq!(u32::from_be_bytes(bytes[16..20].try_into().unwrap()), 900);
-        assert_eq!(u32::from_be_bytes(bytes[20..24].try_into().unwrap()), 600);
+        assert_eq!(u32::from_be_bytes(bytes[20..24].try_into().unwrap()), 600 + LEGEND_PAD + 3 * LEGEND_ROW);
         let s = std::fs::read_to_string(&svg).unwrap();
         assert!(s.starts_with("<svg") && s.contains("1/T [1/K]"));
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2, "no temporaries left");
+    }
+
+    /// Issue 20: a title too long for the width at 22 px shrinks, then breaks into lines that
+    /// each fit (measured with the embedded font); a short one stays one line at 22 px.
+    #[test]
+    fn titles_fit_the_width() {
+        register_font();
+        let mut buf = String::new();
+        let root = SVGBackend::with_string(&mut buf, (900, 600)).into_drawing_area();
+        let short = Figure::new("Arrhenius plot", "x", "y");
+        assert_eq!(short.title_lines(&root), (vec!["Arrhenius plot".to_string()], 22));
+        let long = Figure::new(
+            "DEM hot press: relative density of the whole column and of the inner cylinder against time, heating at 20 K/min to 1673 K, then the hold",
+            "x",
+            "y",
+        );
+        let (lines, px) = long.title_lines(&root);
+        assert!(lines.len() >= 2 && px == 16, "{lines:?}");
+        assert_eq!(lines.join(" "), long.title, "no word lost");
+        for l in &lines {
+            let (w, _) = root.estimate_text_size(l, &TextStyle::from(("sans-serif", px).into_font())).unwrap();
+            assert!(w <= 870, "{l}: {w} px");
+        }
     }
 }

@@ -22,7 +22,8 @@ pub fn base64(data: &[u8]) -> String {
     s
 }
 
-/// A point array: name, components, values (Float64) or integers (Int32).
+/// A point or cell array: name, components, values (Float64) or integers (Int32).
+#[derive(Clone)]
 pub enum Array<'a> {
     F64 { name: &'a str, components: usize, values: Vec<f64> },
     I32 { name: &'a str, components: usize, values: Vec<i32> },
@@ -47,26 +48,83 @@ fn data_array(a: &Array) -> String {
     }
 }
 
-/// The `.vtp` text for points `xyz` (3 per point) and point arrays.
-pub fn polydata(xyz: &[f64], arrays: &[Array]) -> String {
-    let n = xyz.len() / 3;
-    let mut s = String::new();
-    s.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt32\">\n");
-    s.push_str("  <PolyData>\n");
-    s.push_str(&format!(
-        "    <Piece NumberOfPoints=\"{n}\" NumberOfVerts=\"{n}\" NumberOfLines=\"0\" NumberOfStrips=\"0\" NumberOfPolys=\"0\">\n"
-    ));
-    s.push_str("      <PointData Scalars=\"radius\">\n");
-    for a in arrays {
-        s.push_str(&data_array(a));
+/// A VTK PolyData piece: points with point arrays, and cells (a vertex per point, lines,
+/// polygons) with cell arrays given in VTK's cell order (vertices, then lines, then polygons).
+#[derive(Default)]
+pub struct PolyData<'a> {
+    /// x, y, z of each point.
+    pub points: Vec<f64>,
+    pub point_data: Vec<Array<'a>>,
+    /// One vertex cell per point (particles).
+    pub verts: bool,
+    pub lines: Vec<[i32; 2]>,
+    pub polys: Vec<Vec<i32>>,
+    pub cell_data: Vec<Array<'a>>,
+}
+
+fn cells(tag: &str, cells: &[&[i32]]) -> String {
+    let mut offsets = Vec::with_capacity(cells.len());
+    let mut conn = Vec::new();
+    for c in cells {
+        conn.extend_from_slice(c);
+        offsets.push(conn.len() as i32);
     }
-    s.push_str("      </PointData>\n      <Points>\n");
-    s.push_str(&data_array(&Array::F64 { name: "Points", components: 3, values: xyz.to_vec() }));
-    s.push_str("      </Points>\n      <Verts>\n");
-    s.push_str(&data_array(&Array::I32 { name: "connectivity", components: 1, values: (0..n as i32).collect() }));
-    s.push_str(&data_array(&Array::I32 { name: "offsets", components: 1, values: (1..=n as i32).collect() }));
-    s.push_str("      </Verts>\n    </Piece>\n  </PolyData>\n</VTKFile>\n");
-    s
+    format!(
+        "      <{tag}>\n{}{}      </{tag}>\n",
+        data_array(&Array::I32 { name: "connectivity", components: 1, values: conn }),
+        data_array(&Array::I32 { name: "offsets", components: 1, values: offsets })
+    )
+}
+
+impl PolyData<'_> {
+    /// The `.vtp` text.
+    pub fn to_xml(&self) -> String {
+        let n = self.points.len() / 3;
+        let nv = if self.verts { n } else { 0 };
+        let mut s = String::new();
+        s.push_str(
+            "<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt32\">\n",
+        );
+        s.push_str("  <PolyData>\n");
+        s.push_str(&format!(
+            "    <Piece NumberOfPoints=\"{n}\" NumberOfVerts=\"{nv}\" NumberOfLines=\"{}\" NumberOfStrips=\"0\" NumberOfPolys=\"{}\">\n",
+            self.lines.len(),
+            self.polys.len()
+        ));
+        let has = |name: &str| self.point_data.iter().any(|a| matches!(a, Array::F64 { name: m, .. } if *m == name));
+        s.push_str(if has("radius") { "      <PointData Scalars=\"radius\">\n" } else { "      <PointData>\n" });
+        for a in &self.point_data {
+            s.push_str(&data_array(a));
+        }
+        s.push_str("      </PointData>\n");
+        if !self.cell_data.is_empty() {
+            s.push_str("      <CellData>\n");
+            for a in &self.cell_data {
+                s.push_str(&data_array(a));
+            }
+            s.push_str("      </CellData>\n");
+        }
+        s.push_str("      <Points>\n");
+        s.push_str(&data_array(&Array::F64 { name: "Points", components: 3, values: self.points.clone() }));
+        s.push_str("      </Points>\n");
+        if self.verts {
+            let v: Vec<[i32; 1]> = (0..n as i32).map(|i| [i]).collect();
+            s.push_str(&cells("Verts", &v.iter().map(|c| &c[..]).collect::<Vec<_>>()));
+        }
+        if !self.lines.is_empty() {
+            s.push_str(&cells("Lines", &self.lines.iter().map(|c| &c[..]).collect::<Vec<_>>()));
+        }
+        if !self.polys.is_empty() {
+            s.push_str(&cells("Polys", &self.polys.iter().map(|c| &c[..]).collect::<Vec<_>>()));
+        }
+        s.push_str("    </Piece>\n  </PolyData>\n</VTKFile>\n");
+        s
+    }
+}
+
+/// The `.vtp` text for points `xyz` (3 per point, a vertex cell each) and point arrays.
+pub fn polydata(xyz: &[f64], arrays: &[Array]) -> String {
+    PolyData { points: xyz.to_vec(), point_data: arrays.to_vec(), verts: true, ..Default::default() }.to_xml()
 }
 
 /// Frames written so far, for the `.pvd` index.
@@ -74,16 +132,27 @@ pub fn polydata(xyz: &[f64], arrays: &[Array]) -> String {
 pub struct Series {
     pub dir: PathBuf,
     pub stem: String,
+    /// (time in the `.pvd`, file) of the frames written.
     pub frames: Vec<(f64, String)>,
+    /// The world time that is t = 0 in the `.pvd` (the start of heating for the thermal cycle,
+    /// so that ParaView's first frame is at 0 s, not at the cold pressing's end).
+    pub time_origin: f64,
 }
 
 impl Series {
     pub fn new(dir: &Path, stem: &str) -> Self {
-        Series { dir: dir.to_path_buf(), stem: stem.to_string(), frames: Vec::new() }
+        Series { dir: dir.to_path_buf(), stem: stem.to_string(), frames: Vec::new(), time_origin: 0.0 }
     }
 
-    /// Continues a series already on disk: keeps the frames of `STEM.pvd` up to `time`.
+    /// The series with `time_origin` (world time) as its t = 0.
+    pub fn from_origin(mut self, time_origin: f64) -> Self {
+        self.time_origin = time_origin;
+        self
+    }
+
+    /// Continues a series already on disk: keeps the frames of `STEM.pvd` up to world time `time`.
     pub fn adopt_existing(&mut self, time: f64) {
+        let time = time - self.time_origin;
         let Ok(text) = std::fs::read_to_string(self.dir.join(format!("{}.pvd", self.stem))) else { return };
         for line in text.lines() {
             let field = |k: &str| line.split(&format!("{k}=\"")).nth(1).and_then(|r| r.split('"').next()).map(str::to_string);
@@ -97,10 +166,19 @@ impl Series {
 
     /// Writes frame `FRAME` as DIR/STEM_NNNNN.vtp and rewrites DIR/STEM.pvd, both atomically.
     pub fn write(&mut self, time: f64, xyz: &[f64], arrays: &[Array]) -> Result<PathBuf, InputError> {
+        self.write_text(time, &polydata(xyz, arrays))
+    }
+
+    /// [`Series::write`] of any piece (walls, necks).
+    pub fn write_polydata(&mut self, time: f64, piece: &PolyData) -> Result<PathBuf, InputError> {
+        self.write_text(time, &piece.to_xml())
+    }
+
+    fn write_text(&mut self, time: f64, vtp: &str) -> Result<PathBuf, InputError> {
         let name = format!("{}_{:05}.vtp", self.stem, self.frames.len());
         let path = self.dir.join(&name);
-        sinterscale_core::io::atomic_write(&path, polydata(xyz, arrays).as_bytes())?;
-        self.frames.push((time, name));
+        sinterscale_core::io::atomic_write(&path, vtp.as_bytes())?;
+        self.frames.push((time - self.time_origin, name));
         let mut pvd = String::from(
             "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"1.0\" byte_order=\"LittleEndian\">\n  <Collection>\n",
         );

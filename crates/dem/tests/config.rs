@@ -193,7 +193,21 @@ fn short_press_run_writes_outputs() {
     let csv = std::fs::read_to_string(d.join("out/press.csv")).unwrap();
     assert!(csv.starts_with("step,phase,time_s,punch_height_m"));
     let vtp = std::fs::read_to_string(d.join("out/particles_00000.vtp")).unwrap();
-    assert!(vtp.contains("NumberOfPoints=\"50\"") && vtp.contains("Name=\"Points\"") && vtp.contains("Name=\"coordination\""));
+    // OVITO's standard names (issue 20)
+    for name in ["Points", "radius", "Velocity", "Force", "Coordination", "id"] {
+        assert!(vtp.contains(&format!("Name=\"{name}\"")), "{name}");
+    }
+    assert!(vtp.contains("NumberOfPoints=\"50\""));
+    // the die beside every particle frame: 64 wall facets and the bottom, and the punch once placed
+    let frames = |stem: &str| std::fs::read_to_string(d.join("out").join(format!("{stem}.pvd"))).unwrap().matches("<DataSet").count();
+    assert!(frames("particles") >= 2 && frames("walls") == frames("particles"));
+    let first = std::fs::read_to_string(d.join("out/walls_00000.vtp")).unwrap();
+    assert!(
+        first.contains("NumberOfPolys=\"65\"") && first.contains("NumberOfPoints=\"128\"") && first.contains("Name=\"wall\""),
+        "{first}"
+    );
+    let last = std::fs::read_to_string(d.join(format!("out/walls_{:05}.vtp", frames("walls") - 1))).unwrap();
+    assert!(last.contains("NumberOfPolys=\"66\""), "the punch is a wall once placed");
 }
 
 #[test]

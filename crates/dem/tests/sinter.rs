@@ -217,6 +217,23 @@ fn tiny_end_to_end_run_writes_outputs_and_densifies() {
     assert!(pb < pt && pb > 0.5 * pt, "bottom stress {pb} vs punch {pt}");
     assert!((-szz / (0.5 * (pt + pb)) - 1.0).abs() < 0.05, "σ_zz {szz} vs −(P_punch + P_bottom)/2 = {}", -0.5 * (pt + pb));
     assert_eq!(r.lost_contact_states, 0);
+    // issue 20: ParaView's series start at the start of heating (t = 0, not the cold pressing's
+    // end) and end at the cycle's end, with 50 frames over the cycle by default; the walls and
+    // the necks have a frame beside every particle frame, and the last necks frame has a line
+    // per sintering contact of the last row
+    let times = |stem: &str| -> Vec<f64> {
+        let pvd = std::fs::read_to_string(r.out_dir.join(format!("{stem}.pvd"))).unwrap();
+        pvd.lines().filter_map(|l| l.split("timestep=\"").nth(1)?.split('"').next()?.parse().ok()).collect()
+    };
+    let tp = times("particles");
+    assert_eq!(tp[0], 0.0);
+    assert!((tp.last().unwrap() - (th + 600.0)).abs() < 1e-6, "{tp:?}");
+    assert!((50..=52).contains(&tp.len()), "{} frames", tp.len());
+    assert_eq!(times("walls"), tp);
+    assert_eq!(times("necks"), tp);
+    let last_necks = std::fs::read_to_string(r.out_dir.join(format!("necks_{:05}.vtp", tp.len() - 1))).unwrap();
+    assert!(last_necks.contains(&format!("NumberOfLines=\"{}\"", last("sintering_contacts") as usize)), "necks");
+    assert!(last_necks.contains("Name=\"neck_radius_m\""));
     let _ = std::fs::remove_dir_all(&d);
 }
 
@@ -306,5 +323,24 @@ fn a_time_step_too_large_for_the_cycle_is_stopped() {
     eprintln!("{e}");
     assert!(e.contains("sinter.dt_s") && (e.contains("not quasi-static") || e.contains("contact states lost")), "{e}");
     assert!(!d.join("out/sinter.csv").exists(), "a stopped run wrote its time series");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// The VTK interval is an output, not physics: the cycle's rows are the same bit for bit with 50
+/// frames (the default, 52.4 s: 524 steps, not a multiple of the 10-step cold step before it was
+/// rounded up), with frames every 131 steps (rounded up to 140), and with none.
+#[test]
+fn the_frame_interval_does_not_change_the_run() {
+    let d = tmp("frames");
+    let rows = |name: &str, extra: &str| {
+        let dd = d.join(name);
+        std::fs::create_dir_all(&dd).unwrap();
+        let s = sinter::load(&tiny_config(&dd, extra)).unwrap();
+        let r = sinter::run(&s, &mut |_| {}).unwrap();
+        std::fs::read_to_string(&r.csv).unwrap()
+    };
+    let none = rows("none", "vtk_every_s = 0.0");
+    assert_eq!(rows("default", ""), none);
+    assert_eq!(rows("odd", "vtk_every_s = 13.1"), none);
     let _ = std::fs::remove_dir_all(&d);
 }

@@ -397,8 +397,9 @@ pub struct SinterSection {
     /// Steps between temperature/radius updates (default 10).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub update_every_steps: Option<u64>,
-    /// Output intervals on the heating clock (s): CSV (default 30), VTK (0: start of heating,
-    /// start of the hold, end), checkpoints (0: at the end).
+    /// Output intervals on the heating clock (s): CSV (default 30), VTK (default: 50 frames over
+    /// the cycle; 0: only the start of heating, the start of the hold and the end), checkpoints
+    /// (0: at the end).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub csv_every_s: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]

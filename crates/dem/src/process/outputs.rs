@@ -11,9 +11,9 @@
 
 use crate::engine::world::World;
 use crate::laws::{ContactLaw, SinteringLaw};
-use crate::vtk::{Array, Series};
+use crate::vtk::{Array, PolyData, Series};
 use sinterscale_core::InputError;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// A boundary of a process that falls on a stop of its loop: outputs may record there off their
 /// interval.
@@ -56,23 +56,50 @@ pub fn interval_or_none(every: u64) -> u64 {
     }
 }
 
-/// A series of VTK frames (`OUT/particles.pvd` and its `.vtp` files): one at every interval,
-/// one at each of `boundaries` when there is no interval, and one at the end unless the last
-/// interval frame fell there.
+/// The VTK series a frame adds to, each a `.pvd` over its `.vtp` files in the run directory:
+/// `particles` (a vertex per sphere), `walls` (the die, the bottom and the punch as surfaces, or
+/// the periodic cell's edges) and, for the sintering contact, `necks` (a line per sintering
+/// contact between the two centres, with the neck radius as cell data).
+pub struct FrameSet {
+    pub particles: Series,
+    pub walls: Series,
+    pub necks: Series,
+}
+
+impl FrameSet {
+    /// The three series in `dir`, with world time `time_origin` as their t = 0.
+    pub fn new(dir: &Path, time_origin: f64) -> Self {
+        FrameSet {
+            particles: Series::new(dir, "particles").from_origin(time_origin),
+            walls: Series::new(dir, "walls").from_origin(time_origin),
+            necks: Series::new(dir, "necks").from_origin(time_origin),
+        }
+    }
+
+    /// Continues the series on disk up to world time `time` (a resumed run).
+    pub fn adopt_existing(&mut self, time: f64) {
+        for s in [&mut self.particles, &mut self.walls, &mut self.necks] {
+            s.adopt_existing(time);
+        }
+    }
+}
+
+/// A series of VTK frames ([`FrameSet`]): one at every interval, one at each of `boundaries`
+/// when there is no interval, and one at the end unless the last interval frame fell there.
 pub struct VtkFrames<C: ?Sized> {
-    pub series: Series,
+    pub series: FrameSet,
     pub every: u64,
     /// Boundaries that get a frame when there is no interval.
     pub boundaries: &'static [Boundary],
-    write: fn(&mut Series, &C) -> Result<PathBuf, InputError>,
+    write: fn(&mut FrameSet, &C) -> Result<PathBuf, InputError>,
 }
 
 impl<C: ?Sized> VtkFrames<C> {
     pub fn new(
-        series: Series,
+        series: FrameSet,
         every: u64,
         boundaries: &'static [Boundary],
-        write: fn(&mut Series, &C) -> Result<PathBuf, InputError>,
+        write: fn(&mut FrameSet, &C) -> Result<PathBuf, InputError>,
     ) -> Self {
         VtkFrames { series, every, boundaries, write }
     }
@@ -112,16 +139,19 @@ impl<C: ?Sized> Observer<C> for VtkFrames<C> {
     }
 }
 
-/// Per-particle arrays every frame has: radius, velocity, force, coordination.
+/// Per-particle arrays every frame has: radius, velocity, force, coordination. The names are
+/// OVITO's standard properties (`Velocity`, `Force`, `Coordination`; `radius` and `id` it maps
+/// to Radius and Particle Identifier), so OVITO colours and filters by them without a mapping;
+/// ParaView takes any name.
 fn common_arrays<L: ContactLaw>(w: &World<L>) -> (Vec<f64>, Vec<Array<'static>>) {
     let p = &w.particles;
     let xyz: Vec<f64> = p.pos.iter().flat_map(|x| [x.x, x.y, x.z]).collect();
     let (_, _, per) = w.coordination();
     let arrays = vec![
         Array::F64 { name: "radius", components: 1, values: p.radius.clone() },
-        Array::F64 { name: "velocity", components: 3, values: p.vel.iter().flat_map(|v| [v.x, v.y, v.z]).collect() },
-        Array::F64 { name: "force", components: 3, values: p.force.iter().flat_map(|v| [v.x, v.y, v.z]).collect() },
-        Array::I32 { name: "coordination", components: 1, values: per.iter().map(|&c| c as i32).collect() },
+        Array::F64 { name: "Velocity", components: 3, values: p.vel.iter().flat_map(|v| [v.x, v.y, v.z]).collect() },
+        Array::F64 { name: "Force", components: 3, values: p.force.iter().flat_map(|v| [v.x, v.y, v.z]).collect() },
+        Array::I32 { name: "Coordination", components: 1, values: per.iter().map(|&c| c as i32).collect() },
     ];
     (xyz, arrays)
 }
@@ -130,19 +160,66 @@ fn ids<L: ContactLaw>(w: &World<L>) -> Array<'static> {
     Array::I32 { name: "id", components: 1, values: w.particles.id.iter().map(|&c| c as i32).collect() }
 }
 
-/// A VTK frame of a world of any law: radius, velocity, force, coordination, id.
-pub fn frame_cold<L: ContactLaw>(series: &mut Series, w: &World<L>) -> Result<PathBuf, InputError> {
+/// Segments of the die's circles: the wall is a 64-sided prism, within 0.12 % of the
+/// cylinder's area.
+const DIE_SEGMENTS: usize = 64;
+
+/// The walls of a world as a piece: for a die, the cylinder from the bottom to the punch (or to
+/// the top of the column without one), the bottom disc and the punch disc, with the cell array
+/// `wall` (0 die wall, 1 bottom, 2 punch); for a periodic world, the cell's 12 edges.
+pub fn walls<L: ContactLaw>(w: &World<L>) -> PolyData<'static> {
+    if let Some(cell) = &w.cell {
+        let l = cell.lengths;
+        let mut points = Vec::with_capacity(24);
+        for k in 0..8 {
+            points.extend([(k & 1) as f64 * l.x, ((k >> 1) & 1) as f64 * l.y, ((k >> 2) & 1) as f64 * l.z]);
+        }
+        // the 12 edges of the box: corners differing in one bit
+        let lines: Vec<[i32; 2]> =
+            (0..8).flat_map(|a: i32| [1, 2, 4].into_iter().filter(move |b| a & b == 0).map(move |b| [a, a | b])).collect();
+        return PolyData { points, lines, ..Default::default() };
+    }
+    let d = &w.die;
+    let top = d.punch.as_ref().map_or_else(|| w.column_height() + d.bottom_z, |p| p.z);
+    let ring = |z: f64| {
+        (0..DIE_SEGMENTS).flat_map(move |k| {
+            let a = std::f64::consts::TAU * k as f64 / DIE_SEGMENTS as f64;
+            [d.radius * a.cos(), d.radius * a.sin(), z]
+        })
+    };
+    let mut points: Vec<f64> = ring(d.bottom_z).collect();
+    points.extend(ring(top));
+    let n = DIE_SEGMENTS as i32;
+    let mut polys: Vec<Vec<i32>> = (0..n).map(|k| vec![k, (k + 1) % n, n + (k + 1) % n, n + k]).collect();
+    let mut wall = vec![0; DIE_SEGMENTS];
+    polys.push((0..n).rev().collect());
+    wall.push(1);
+    if d.punch.is_some() {
+        polys.push((n..2 * n).collect());
+        wall.push(2);
+    }
+    PolyData { points, polys, cell_data: vec![Array::I32 { name: "wall", components: 1, values: wall }], ..Default::default() }
+}
+
+/// A VTK frame of a world of any law: the particles (radius, velocity, force, coordination, id)
+/// and the walls.
+pub fn frame_cold<L: ContactLaw>(set: &mut FrameSet, w: &World<L>) -> Result<PathBuf, InputError> {
     let (xyz, mut arrays) = common_arrays(w);
     arrays.push(ids(w));
-    series.write(w.time, &xyz, &arrays)
+    set.walls.write_polydata(w.time, &walls(w))?;
+    set.particles.write(w.time, &xyz, &arrays)
 }
 
 /// A VTK frame of a sintering world: the cold arrays, then the mean neck radius a/r of each
-/// particle's sintering contacts and their number.
-pub fn frame_sintering(series: &mut Series, w: &World<SinteringLaw>) -> Result<PathBuf, InputError> {
+/// particle's sintering contacts and their number; the walls; and the necks, a line per
+/// sintering contact between the centres with its neck radius `neck_radius_m` and `a/r` (r the
+/// pair's reduced radius 2 r_i r_j / (r_i + r_j)) as cell data (ParaView: Cell Data to Point
+/// Data, then Tube with the radius by the scalar draws them).
+pub fn frame_sintering(set: &mut FrameSet, w: &World<SinteringLaw>) -> Result<PathBuf, InputError> {
     let p = &w.particles;
     let n = p.len();
     let (mut sum, mut cnt) = (vec![0.0; n], vec![0u32; n]);
+    let (mut lines, mut neck_m, mut neck_r) = (Vec::new(), Vec::new(), Vec::new());
     for (k, st) in w.contacts.state.iter().enumerate() {
         if st.sintering != 0.0 && w.contacts.out[k].h > 0.0 {
             let [i, j] = w.contacts.pairs[k];
@@ -152,6 +229,9 @@ pub fn frame_sintering(series: &mut Series, w: &World<SinteringLaw>) -> Result<P
                 sum[q] += st.neck / r;
                 cnt[q] += 1;
             }
+            lines.push([i as i32, j as i32]);
+            neck_m.push(st.neck);
+            neck_r.push(st.neck / r);
         }
     }
     let neck: Vec<f64> = sum.iter().zip(&cnt).map(|(s, &c)| if c > 0 { s / c as f64 } else { 0.0 }).collect();
@@ -159,7 +239,18 @@ pub fn frame_sintering(series: &mut Series, w: &World<SinteringLaw>) -> Result<P
     arrays.push(Array::F64 { name: "neck_radius_over_r", components: 1, values: neck });
     arrays.push(Array::I32 { name: "sintering_contacts", components: 1, values: cnt.iter().map(|&c| c as i32).collect() });
     arrays.push(ids(w));
-    series.write(w.time, &xyz, &arrays)
+    let necks = PolyData {
+        points: xyz.clone(),
+        lines,
+        cell_data: vec![
+            Array::F64 { name: "neck_radius_m", components: 1, values: neck_m },
+            Array::F64 { name: "neck_radius_over_r", components: 1, values: neck_r },
+        ],
+        ..Default::default()
+    };
+    set.necks.write_polydata(w.time, &necks)?;
+    set.walls.write_polydata(w.time, &walls(w))?;
+    set.particles.write(w.time, &xyz, &arrays)
 }
 
 #[cfg(test)]

@@ -93,6 +93,9 @@ fn schedule_of(c: &Checker, key: &str, pts: &[[f64; 2]]) -> Result<Schedule, Inp
 
 /// Checks a die config for hot pressing: the cold-pressing part as [`press::setup`], then the
 /// `[sinter]` section (absent: every default).
+/// VTK frames over the thermal cycle when `vtk_every_s` is not given (one every 1/50 of it).
+pub const DEFAULT_FRAMES: f64 = 50.0;
+
 pub fn setup(cfg: DieConfig, path: &Path) -> Result<SinterSetup, InputError> {
     let c = Checker::new(path);
     let s = cfg.sinter.clone().unwrap_or_default();
@@ -238,7 +241,9 @@ pub fn setup(cfg: DieConfig, path: &Path) -> Result<SinterSetup, InputError> {
         t_ref: pr.reference_temperature.si,
         update_every,
         csv_every_s: opt_pos("sinter.csv_every_s", s.csv_every_s, 30.0)?,
-        vtk_every_s: c.non_negative("sinter.vtk_every_s", s.vtk_every_s.unwrap_or(0.0))?,
+        // unset: DEFAULT_FRAMES frames over the cycle (ParaView's time slider has something to
+        // show; issue 20), plus the start of heating and the end
+        vtk_every_s: c.non_negative("sinter.vtk_every_s", s.vtk_every_s.unwrap_or(duration / DEFAULT_FRAMES))?,
         checkpoint_every_s: c.non_negative("sinter.checkpoint_every_s", s.checkpoint_every_s.unwrap_or(0.0))?,
         sweep,
     })

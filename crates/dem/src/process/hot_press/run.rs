@@ -9,8 +9,7 @@ use crate::engine::measure::Measurements;
 use crate::engine::walls::{Die, Punch, PunchControl, Schedule};
 use crate::engine::world::World;
 use crate::laws::sintering::SinteringLaw;
-use crate::process::outputs::{due, frame_sintering, steps_to_next, Boundary, Observer, VtkFrames};
-use crate::vtk::Series;
+use crate::process::outputs::{due, frame_sintering, steps_to_next, Boundary, FrameSet, Observer, VtkFrames};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 use sinterscale_core::io::{write_json, Table};
@@ -178,8 +177,8 @@ pub fn sinter_stage(s: &SinterSetup, pressed: Pressed, progress: &mut dyn FnMut(
     let dir = s.press.out_dir.clone();
     std::fs::create_dir_all(&dir).map_err(|source| InputError::Write { path: dir.clone(), source })?;
     // no interval: frames at the start of heating, the start of the hold and the end
-    let vtk_steps = if s.vtk_every_s > 0.0 { ((s.vtk_every_s / s.dt).round() as u64).max(1) } else { u64::MAX };
-    let mut frames = VtkFrames::new(Series::new(&dir, "particles"), vtk_steps, &[Boundary::HoldStart], frame_sintering);
+    let vtk_steps = interval_steps(s, s.vtk_every_s);
+    let mut frames = VtkFrames::new(FrameSet::new(&dir, w.time), vtk_steps, &[Boundary::HoldStart], frame_sintering);
     frames.frame(&w)?;
     // --- the sintering stage: mass scaling, servo on the heating clock ---
     // the stiffest springs: twice the largest normal one of the pressed compact, or the shear
@@ -282,7 +281,19 @@ struct CycleState {
 
 /// The cycle's row interval and the steps at the start and the end of the hold.
 fn cycle_steps(s: &SinterSetup) -> (u64, (u64, u64)) {
-    (((s.csv_every_s / s.dt).round() as u64).max(1), ((s.hold.0 / s.dt).round() as u64, (s.hold.1 / s.dt).round() as u64))
+    (interval_steps(s, s.csv_every_s), ((s.hold.0 / s.dt).round() as u64, (s.hold.1 / s.dt).round() as u64))
+}
+
+/// An output interval of the cycle in steps (u64::MAX for 0: none), rounded up to a multiple of
+/// the cold step (`cold_step_multiple` steps): a stop inside a cold step left the loop out of
+/// its cold mode, and the mass-scale switches that followed shook the compact (default VTK
+/// interval 118.8 s on the quick specimen: kinetic/elastic 7.6 at 990 s; 120 s: 0.036).
+fn interval_steps(s: &SinterSetup, seconds: f64) -> u64 {
+    if seconds <= 0.0 {
+        return u64::MAX;
+    }
+    let m = s.cold_multiple.max(1);
+    ((seconds / s.dt).round() as u64).max(1).div_ceil(m) * m
 }
 
 /// Resumes the thermal cycle of `s` from a checkpoint its run wrote during the cycle
@@ -323,8 +334,9 @@ pub fn resume(s: &SinterSetup, checkpoint: &std::path::Path, progress: &mut dyn 
         return Err(bad(format!("{}: not the columns this version writes", dir.join("sinter.csv").display())));
     }
     let rows = CycleRows::resumed(table, csv_steps, state.h_start_m, hold_steps, state.mass_scale_factor, s.dt, state.prev, state.checks);
-    let vtk_steps = if s.vtk_every_s > 0.0 { ((s.vtk_every_s / s.dt).round() as u64).max(1) } else { u64::MAX };
-    let mut frames = VtkFrames::new(Series::new(&dir, "particles"), vtk_steps, &[Boundary::HoldStart], frame_sintering);
+    let vtk_steps = interval_steps(s, s.vtk_every_s);
+    let series = FrameSet::new(&dir, state.heating_clock_origin_s);
+    let mut frames = VtkFrames::new(series, vtk_steps, &[Boundary::HoldStart], frame_sintering);
     frames.series.adopt_existing(w.time);
     progress(&format!("resuming the cycle at t = {t_done:.0} s of {:.0} s", s.duration));
     cycle(s, w, state, rows, frames, dir.join("press.csv"), progress)
@@ -361,7 +373,7 @@ fn cycle(
     let csv = dir.join("sinter.csv");
     let ckpt = dir.join("checkpoint.bin");
     let nsteps = (s.duration / s.dt).ceil() as u64;
-    let ck_steps = if s.checkpoint_every_s > 0.0 { ((s.checkpoint_every_s / s.dt).round() as u64).max(1) } else { u64::MAX };
+    let ck_steps = interval_steps(s, s.checkpoint_every_s);
     let (_, (hold_step, hold_end_step)) = cycle_steps(s);
     let expansion = |t: f64| (1.0 + s.alpha * (t - s.t_ref)) / (1.0 + s.alpha * (s.initial_temperature - s.t_ref));
     let mut last_print = Instant::now();

@@ -6,8 +6,7 @@ use crate::engine::measure::{InnerCylinder, Measurements};
 use crate::engine::walls::{Die, Punch, PunchControl};
 use crate::engine::world::World;
 use crate::laws::HertzMindlin;
-use crate::process::outputs::{due, frame_cold, interval_or_none, steps_to_next, Boundary, Observer, VtkFrames};
-use crate::vtk::Series;
+use crate::process::outputs::{due, frame_cold, interval_or_none, steps_to_next, Boundary, FrameSet, Observer, VtkFrames};
 use serde::{Deserialize, Serialize};
 use sinterscale_core::io::{write_json, Table};
 use sinterscale_core::InputError;
@@ -248,7 +247,7 @@ fn run_from(
     let ckpt = dir.join("checkpoint.bin");
     let mut out = PressOutputs {
         rows: PressRows { table: Table::new(COLUMNS), every: interval_or_none(s.csv_every), inner: s.inner, phase: 0.0 },
-        frames: VtkFrames::new(Series::new(dir, "particles"), interval_or_none(s.vtk_every), &[Boundary::Settled], frame_cold),
+        frames: VtkFrames::new(FrameSet::new(dir, 0.0), interval_or_none(s.vtk_every), &[Boundary::Settled], frame_cold),
         csv: csv.clone(),
         checkpoint: ckpt.clone(),
         checkpoint_every: interval_or_none(s.checkpoint_every),
