@@ -417,6 +417,12 @@ pub fn study(setup: &SinterSetup, cfg: &ModuliConfig, out: &Path, say: &dyn Fn(&
     Ok(summary)
 }
 
+/// `path` relative to `dir` when it lies inside it (what a table or report beside it cites), else
+/// as given.
+pub(crate) fn beside(path: &Path, dir: &Path) -> String {
+    path.strip_prefix(dir).map(|p| p.display().to_string()).unwrap_or_else(|_| path.display().to_string())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -441,10 +447,4 @@ mod tests {
             assert!((scaling.factor(t) / ratio - 1.0).abs() < 1e-13, "{t}: {} vs {ratio}", scaling.factor(t));
         }
     }
-}
-
-/// `path` relative to `dir` when it lies inside it (what a table or report beside it cites), else
-/// as given.
-pub(crate) fn beside(path: &Path, dir: &Path) -> String {
-    path.strip_prefix(dir).map(|p| p.display().to_string()).unwrap_or_else(|_| path.display().to_string())
 }

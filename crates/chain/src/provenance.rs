@@ -30,7 +30,11 @@ pub fn write(case: &Case, pipe: &Pipeline, atomistic: &AtomisticOut, calibration
     let stages: Vec<serde_json::Value> = pipe
         .records
         .iter()
-        .map(|r| json!({"name": r.name, "dir": r.dir, "status": r.status, "wall_s": r.wall_s, "inputs_hash": r.inputs_hash, "code_version": r.code_version}))
+        // relative to provenance.json's directory (the run directory): right after a move
+        .map(|r| {
+            let dir = r.dir.strip_prefix(&pipe.run_dir).unwrap_or(&r.dir);
+            json!({"name": r.name, "dir": dir, "status": r.status, "wall_s": r.wall_s, "inputs_hash": r.inputs_hash, "code_version": r.code_version})
+        })
         .collect();
     let provenance = json!({
         "code_version": code_version(),

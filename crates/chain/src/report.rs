@@ -27,6 +27,41 @@ fn esc(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
 }
 
+/// A table cell: a Markdown link `[text](href)` becomes an HTML anchor, anything else text.
+fn html_cell(c: &str) -> String {
+    if let Some((text, href)) = c.strip_prefix('[').and_then(|r| r.strip_suffix(')')).and_then(|r| r.split_once("](")) {
+        return format!("<a href=\"{}\">{}</a>", esc(href).replace('"', "&quot;"), esc(text));
+    }
+    esc(c)
+}
+
+/// A unit as the report writes it, one way for every table (cards may write `m2/s`, `m^2/s`,
+/// `um`): superscript powers, µ, and a dash for a dimensionless quantity.
+pub fn pretty_unit(u: &str) -> String {
+    if u == "1" || u.is_empty() {
+        return "–".into();
+    }
+    let mut out = String::new();
+    let mut chars = u.chars().peekable();
+    while let Some(c) = chars.next() {
+        match c {
+            '^' => {}
+            '2' if out.ends_with(|p: char| p.is_alphabetic()) => out.push('²'),
+            '3' if out.ends_with(|p: char| p.is_alphabetic()) => out.push('³'),
+            'u' if out.is_empty() || out.ends_with(['/', ' ', '·']) => {
+                // a micro prefix: u followed by a unit letter (um, us)
+                if chars.peek().is_some_and(|n| n.is_alphabetic()) {
+                    out.push('µ');
+                } else {
+                    out.push('u');
+                }
+            }
+            _ => out.push(c),
+        }
+    }
+    out
+}
+
 impl Report {
     pub fn new(title: impl Into<String>) -> Self {
         Report { title: title.into(), blocks: Vec::new() }
@@ -100,7 +135,7 @@ impl Report {
                     for r in rows {
                         s.push_str("<tr>");
                         for c in r {
-                            s.push_str(&format!("<td>{}</td>", esc(c)));
+                            s.push_str(&format!("<td>{}</td>", html_cell(c)));
                         }
                         s.push_str("</tr>\n");
                     }
@@ -135,7 +170,10 @@ pub fn chain_report(case: &Case, pipe: &Pipeline, atomistic: &AtomisticOut, cali
         pipe.records
             .iter()
             .map(|s| {
-                vec![s.name.clone(), format!("{:?}", s.status).to_lowercase(), format!("{:.1}", s.wall_s), s.dir.display().to_string()]
+                // a link relative to the report, which lies in the run directory: right wherever
+                // the run is moved or opened from
+                let rel = s.dir.strip_prefix(&pipe.run_dir).unwrap_or(&s.dir).display().to_string();
+                vec![s.name.clone(), format!("{:?}", s.status).to_lowercase(), format!("{:.1}", s.wall_s), format!("[{rel}]({rel}/)")]
             })
             .collect(),
     );
@@ -153,32 +191,72 @@ pub fn chain_report(case: &Case, pipe: &Pipeline, atomistic: &AtomisticOut, cali
         }
     }
     r.heading("Parameters and their sources");
+    r.text(format!(
+        "The material card's values (`card: …`) as given, then what this run's DEM used (`this run: …`). The card's gb_diffusion.d0 is its stored value, for reference; this run's DEM started from the value in the row 'this run: DEM D0b before calibration' and the moduli, macro and part stages used the calibrated one ({:.4e} m²/s).",
+        calibration.d0b_m2_s
+    ));
     let mut rows: Vec<Vec<String>> = case
         .card
         .quantities()
         .iter()
         .map(|(k, q)| {
-            vec![k.clone(), format!("{}", q.value), q.unit.clone(), format!("{:?}", q.source).to_lowercase(), q.reference.clone()]
+            vec![
+                format!("card: {k}"),
+                format!("{}", q.value),
+                pretty_unit(&q.unit),
+                format!("{:?}", q.source).to_lowercase(),
+                q.reference.clone(),
+            ]
         })
         .collect();
     // What this run used for the DEM's diffusivity, in the order of the chain.
     let st = &atomistic.dem_start;
     let source = format!("{:?}", st.source).to_lowercase();
     rows.push(vec![
-        "DEM D0b before calibration (this run)".into(),
+        "this run: DEM D0b before calibration".into(),
         format!("{:.4e}", st.d0_m2_s),
-        "m2/s".into(),
+        "m²/s".into(),
         source.clone(),
         st.reference.clone(),
     ]);
-    rows.push(vec!["DEM Q (this run)".into(), format!("{:.1}", st.q_kj_mol), "kJ/mol".into(), source, st.reference.clone()]);
+    rows.push(vec!["this run: DEM Q".into(), format!("{:.1}", st.q_kj_mol), "kJ/mol".into(), source, st.reference.clone()]);
     rows.push(vec![
-        "DEM D0b calibrated (this run)".into(),
+        "this run: DEM D0b calibrated (used by moduli, macro, part)".into(),
         format!("{:.4e}", calibration.d0b_m2_s),
-        "m2/s".into(),
+        "m²/s".into(),
         "fit".into(),
         calibration.measured_label.clone(),
     ]);
     r.table(vec!["key".into(), "value".into(), "unit".into(), "source".into(), "reference".into()], rows);
     Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn units_are_written_one_way() {
+        for (given, shown) in [
+            ("m2/s", "m²/s"),
+            ("m^2/s", "m²/s"),
+            ("um", "µm"),
+            ("kg/m3", "kg/m³"),
+            ("Å3", "Å³"),
+            ("J/m2", "J/m²"),
+            ("1", "–"),
+            ("1/K", "1/K"),
+            ("GPa", "GPa"),
+            ("us", "µs"),
+            ("deg", "deg"),
+        ] {
+            assert_eq!(pretty_unit(given), shown, "{given}");
+        }
+    }
+
+    #[test]
+    fn link_cells_become_anchors() {
+        assert_eq!(html_cell("[01-atomistic](01-atomistic/)"), "<a href=\"01-atomistic/\">01-atomistic</a>");
+        assert_eq!(html_cell("a < b"), "a &lt; b");
+    }
 }

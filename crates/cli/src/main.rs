@@ -1,9 +1,9 @@
 //! `sinter`: the sinterscale command line. It parses arguments, reads inputs, calls the scale
 //! crates and writes outputs; the physics lives in those crates.
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 use sinterscale_cli::cmd;
-use sinterscale_cli::output::Ctx;
+use sinterscale_cli::output::{install_progress, Ctx, Verbosity};
 
 const ABOUT: &str = "sinterscale: a multiscale simulator of powder sintering (MD -> DEM -> continuum)";
 
@@ -28,6 +28,13 @@ struct Cli {
     /// before anything is allocated (default 16GiB, or $SINTERSCALE_MEMORY_LIMIT).
     #[arg(long, global = true, value_name = "BYTES", value_parser = memory_limit)]
     memory_limit: Option<u64>,
+    /// Say nothing on stderr but warnings and errors (no stage messages, no progress bars).
+    #[arg(short, long, global = true, conflicts_with = "verbose")]
+    quiet: bool,
+    /// Also log the progress of long loops as lines (every 10 %, with the rate and the time
+    /// left) when stderr is not a terminal, e.g. in a batch job; on a terminal a bar shows it.
+    #[arg(short, long, global = true)]
+    verbose: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -53,6 +60,17 @@ enum Command {
     Moduli(cmd::moduli::Args),
     /// Part scale: finite-element sintering of an axisymmetric part (die with friction, free, HIP).
     Part(cmd::part::Args),
+    /// Shell completions for sinter's commands and options, on stdout.
+    ///
+    /// Examples:
+    ///   sinter completions bash > ~/.local/share/bash-completion/completions/sinter
+    ///   sinter completions zsh > ~/.zfunc/_sinter     # with fpath+=~/.zfunc in ~/.zshrc
+    ///   sinter completions fish > ~/.config/fish/completions/sinter.fish
+    #[command(verbatim_doc_comment)]
+    Completions {
+        /// bash, zsh, fish, elvish or powershell.
+        shell: clap_complete::Shell,
+    },
 }
 
 fn memory_limit(s: &str) -> Result<u64, String> {
@@ -61,7 +79,13 @@ fn memory_limit(s: &str) -> Result<u64, String> {
 
 fn main() {
     let cli = Cli::parse();
-    let ctx = Ctx { json: cli.json };
+    let verbosity = match (cli.quiet, cli.verbose) {
+        (true, _) => Verbosity::Quiet,
+        (_, true) => Verbosity::Verbose,
+        _ => Verbosity::Normal,
+    };
+    let ctx = Ctx::new(cli.json, verbosity);
+    install_progress(verbosity);
     sinterscale_core::limits::set_memory_limit_bytes(cli.memory_limit);
     let result = match cli.command {
         Command::Run(a) => cmd::run::run(a, &ctx),
@@ -72,6 +96,10 @@ fn main() {
         Command::Macro(a) => cmd::macro_model::run(a, &ctx),
         Command::Moduli(a) => cmd::moduli::run(a, &ctx),
         Command::Part(a) => cmd::part::run(a, &ctx),
+        Command::Completions { shell } => {
+            clap_complete::generate(shell, &mut Cli::command(), "sinter", &mut std::io::stdout());
+            Ok(())
+        }
     };
     if let Err(e) = result {
         ctx.fail(&e);

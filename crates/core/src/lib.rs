@@ -16,6 +16,7 @@ pub mod limits;
 pub mod material;
 pub mod moduli_table;
 pub mod plot;
+pub mod progress;
 pub mod schedule;
 pub mod stats;
 #[cfg(feature = "test-support")]

@@ -794,7 +794,7 @@ pub fn all(fx: &Arc<Fixtures>) -> Vec<Target> {
                 only: Some("fuzz-no-such-stage".into()),
                 threads: Some(1),
             };
-            match sinterscale_cli::cmd::run::run(args, &sinterscale_cli::output::Ctx { json: true }) {
+            match sinterscale_cli::cmd::run::run(args, &sinterscale_cli::output::Ctx { json: true, ..Default::default() }) {
                 Ok(()) => Verdict::Broken("the chain ran with a stage that does not exist".into()),
                 Err(e) if format!("{e:#}").contains("unknown stage `fuzz-no-such-stage`") => Verdict::Accepted,
                 Err(e) => Verdict::Refused(format!("{e:#}")),

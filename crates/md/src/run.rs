@@ -492,8 +492,10 @@ pub fn execute(cfg: &RunConfig, file: &Path, resume: Option<&Path>, progress: &m
         let ck_every = cfg.output.checkpoint_every;
         let t0 = std::time::Instant::now();
         let mut io_time = 0.0;
+        let task = format!("MD stage {k} ({:?})", st.kind);
         md.run(&ens, st.dt_ps, todo, thermo_every, |m| {
             let local = m.step - stage_begin;
+            sinterscale_core::progress::advance(&task, local as f64, st.steps as f64, "steps");
             if m.step.is_multiple_of(thermo_every) || m.step == stage_end {
                 let t = std::time::Instant::now();
                 thermo_rows.push(m.thermo(&ens).csv_row());
@@ -540,6 +542,7 @@ pub fn execute(cfg: &RunConfig, file: &Path, resume: Option<&Path>, progress: &m
                 *last = row;
             }
         }
+        sinterscale_core::progress::finish(&task);
         md_wall += t0.elapsed().as_secs_f64() - io_time;
         steps_run += todo;
         if let Some((mut f, path, _)) = dump {

@@ -229,7 +229,7 @@ def test_md_run_conserves_energy_and_its_files_agree(potential):
     mvv2e = 1.0364269e-4
     m = np.array(data["type_masses"])[data["types"] - 1]
     ke = 0.5 * mvv2e * (m[:, None] * data["velocities"] ** 2).sum()
-    assert abs(ke / r["ke_eV"][-1] - 1) < 1e-9
+    assert abs(ke / r["ke_ev"][-1] - 1) < 1e-9
     again = traj.to_ase(-1)
     assert len(again) == 128 and again.get_chemical_symbols()[:2] == ["Ni", "Al"]
 

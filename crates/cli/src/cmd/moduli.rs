@@ -32,9 +32,10 @@ pub struct Args {
 }
 
 pub fn run(args: Args, ctx: &Ctx) -> Result<()> {
+    // with --json the summary is the output: stage messages only for warnings
     let say = |m: &str| {
-        if !ctx.json {
-            eprintln!("{m}");
+        if !ctx.json || m.trim_start().starts_with("warning") {
+            ctx.progress(m);
         }
     };
     let (text, json) = sinterscale_chain::moduli_study::run_file_any(&args.config, args.out.as_deref(), &say)?;

@@ -68,11 +68,12 @@ pub fn run(args: Args, ctx: &Ctx) -> Result<()> {
         out: out.clone(),
         selection: Selection { force: args.force, from: args.from.clone(), only: args.only.clone() },
         threads: args.threads,
-        quiet: ctx.json,
+        quiet: ctx.json || ctx.verbosity == crate::output::Verbosity::Quiet,
     };
+    // with --json the summary is the output: stage messages only for warnings
     let say = |m: &str| {
-        if !ctx.json {
-            eprintln!("{m}");
+        if !ctx.json || m.trim_start().starts_with("warning") {
+            ctx.progress(m);
         }
     };
     let done = sinterscale_chain::run(&case, &opts, &say)?;

@@ -211,10 +211,12 @@ pub(super) fn one_run(
         sinterscale_core::io::write_json(&spath, &*sums)?;
         write_checkpoint(&ck, md, run_hash)
     };
+    let (npt_task, nvt_task) = (format!("{label} NPT"), format!("{label} NVT"));
     // Equilibration.
     while md.step < eq_steps {
         let chunk = eq_steps.div_ceil(nck).min(eq_steps - md.step);
         md.run(&npt, dt, chunk, 0, |m| {
+            sinterscale_core::progress::advance(&npt_task, m.step as f64, eq_steps as f64, "steps");
             if 2 * m.step > eq_steps && m.step.is_multiple_of(10) {
                 for d in 0..3 {
                     sums.box_sum[d] += m.sys.bx.len[d];
@@ -268,6 +270,7 @@ pub(super) fn one_run(
         let todo = chunk_frames.min(n_frames - frames.len() / n);
         for _ in 0..todo {
             md.run(&nvt, dt, sample, 0, |_| Ok(()))?;
+            sinterscale_core::progress::advance(&nvt_task, (md.step - eq_steps) as f64, prod_steps as f64, "steps");
             record(&md, &mut frames);
             sums.temp_sum += md.sys.temperature();
             sums.temp_n += 1;
@@ -283,6 +286,7 @@ pub(super) fn one_run(
         ));
     }
     drop(file);
+    sinterscale_core::progress::finish(&nvt_task);
     let mean_t = if sums.temp_n == 0 { md.sys.temperature() } else { sums.temp_sum / sums.temp_n as f64 };
     progress(&format!("{label}: analysing {} frames", frames.len() / n));
     let mut r = analyse(cfg, name, kind, t, &md, gb, &frames, n, out, progress)?;

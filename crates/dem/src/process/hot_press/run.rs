@@ -481,6 +481,7 @@ fn cycle(
             let extra = at(done, f_cur, f_built, cold_mode, &rows, stage_wall);
             crate::engine::checkpoint::save(&ckpt, &w, &extra, s.press.config_hash)?;
         }
+        sinterscale_core::progress::advance("thermal cycle", tn, s.duration, "s");
         if last_print.elapsed().as_secs_f64() > 2.0 {
             last_print = Instant::now();
             progress(&format!(
@@ -491,6 +492,7 @@ fn cycle(
             ));
         }
     }
+    sinterscale_core::progress::finish("thermal cycle");
     let last = measure_row(s, &w, s.stage(s.duration), s.duration, h_start, None);
     frames.finish(&w, done)?;
     rows.table.write_csv(&csv)?;

@@ -218,6 +218,7 @@ fn phase_run(
             out.rows.table.write_csv(&out.csv)?;
             crate::engine::checkpoint::save(&out.checkpoint, w, &serde_json::to_value(*pr).expect("plain data"), s.config_hash)?;
         }
+        sinterscale_core::progress::advance(if phase == 0.0 { "settling" } else { "pressing" }, pr.done as f64, steps as f64, "steps");
         if last_print.elapsed().as_secs_f64() > 2.0 {
             last_print = Instant::now();
             let m = w.measure(None);
@@ -233,6 +234,7 @@ fn phase_run(
             ));
         }
     }
+    sinterscale_core::progress::finish(if phase == 0.0 { "settling" } else { "pressing" });
     Ok(())
 }
 

@@ -725,11 +725,13 @@ pub fn cycle(
                 next_row += csv_dt;
             }
         }
+        sinterscale_core::progress::advance(&spec.name(), t, duration, "s");
         if last_print.elapsed().as_secs_f64() > 5.0 {
             last_print = Instant::now();
             progress(&format!("  {}: t = {t:.0} s of {duration:.0} s, T = {temp:.0} K, ρ {:.4}", spec.name(), w.relative_density()));
         }
     }
+    sinterscale_core::progress::finish(&spec.name());
     let csv = out_dir.join("rve.csv");
     table.write_csv(&csv)?;
     let (neck, _) = mean_neck(&w);
