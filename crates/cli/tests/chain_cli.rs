@@ -36,8 +36,35 @@ fn quick_chain_end_to_end_with_reuse() {
     assert_eq!(cal["specimens"]["seeds"].as_array().unwrap().len(), 4);
     assert_eq!(cal["q_j_mol"].as_f64().unwrap(), 213e3);
     assert!(cal["measured_label"].as_str().unwrap().contains("SYNTHETIC"));
+    // the curve is a plain CSV (pandas reads it with its defaults); what it is, in its sidecar
     let synthetic = std::fs::read_to_string(d.join("r/04-calibration/measured-synthetic.csv")).unwrap();
-    assert!(synthetic.starts_with("# SYNTHETIC"));
+    assert!(synthetic.starts_with("time_s,relative_density\n"));
+    let side = std::fs::read_to_string(d.join("r/04-calibration/measured-synthetic.meta.toml")).unwrap();
+    assert!(side.contains("SYNTHETIC") && side.contains("synthetic = true"), "{side}");
+    // issue 20: every CSV of the run has a header row first (no comment lines) whose columns
+    // follow the output convention, and the hot press's stage is a name
+    let mut all_csvs = Vec::new();
+    let mut stack = vec![d.join("r")];
+    while let Some(p) = stack.pop() {
+        for e in std::fs::read_dir(&p).unwrap() {
+            let e = e.unwrap().path();
+            if e.is_dir() {
+                stack.push(e);
+            } else if e.extension().is_some_and(|x| x == "csv") {
+                all_csvs.push(e);
+            }
+        }
+    }
+    assert!(all_csvs.len() >= 20, "{all_csvs:?}");
+    for c in &all_csvs {
+        let text = std::fs::read_to_string(c).unwrap();
+        assert!(!text.lines().any(|l| l.starts_with('#')), "{}: a comment line", c.display());
+        for col in text.lines().next().unwrap().split(',') {
+            assert_eq!(sinterscale_core::io::column_name_problem(col), None, "{}", c.display());
+        }
+    }
+    let sinter_csv = std::fs::read_to_string(d.join("r/03-sintering/sinter.csv")).unwrap();
+    assert!(sinter_csv.lines().nth(1).unwrap().starts_with("heating,") && sinter_csv.contains("\nhold,"));
     // Higher pressure densifies faster (the pressure study of the moduli stage).
     let macro_rows = stages[5]["summary"]["pressures"].as_array().unwrap();
     let finals: Vec<f64> = macro_rows.iter().map(|r| r["dem_final"].as_f64().unwrap()).collect();

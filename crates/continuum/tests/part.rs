@@ -255,7 +255,7 @@ fn outputs_are_complete() {
     for k in 0..6 {
         let vtu = std::fs::read_to_string(out.join(format!("frames/part_{k:04}.vtu"))).unwrap();
         assert!(vtu.contains(&format!("NumberOfPoints=\"{}\" NumberOfCells=\"{}\"", 5 * 7, 24)), "frame {k}");
-        for name in ["relative_density", "stress_pa", "strain_rate_per_s", "velocity_m_s"] {
+        for name in ["relative_density", "stress_pa", "strain_rate_per_s", "velocity_m_per_s"] {
             assert!(vtu.contains(&format!("Name=\"{name}\"")), "{name}");
         }
     }

@@ -61,7 +61,7 @@ impl Frame {
         let _ = writeln!(s, "<UnstructuredGrid>");
         let _ = writeln!(s, "<Piece NumberOfPoints=\"{np}\" NumberOfCells=\"{nc}\">");
         let _ = writeln!(s, "<PointData Vectors=\"velocity_m_s\">");
-        array(&mut s, "velocity_m_s", 3, self.v.iter().flat_map(|v| [v[0], v[1], 0.0]));
+        array(&mut s, "velocity_m_per_s", 3, self.v.iter().flat_map(|v| [v[0], v[1], 0.0]));
         let _ = writeln!(s, "</PointData>");
         let _ = writeln!(s, "<CellData Scalars=\"relative_density\" Tensors=\"stress_pa\">");
         array(&mut s, "relative_density", 1, self.density.iter().copied());

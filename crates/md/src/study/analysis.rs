@@ -56,7 +56,7 @@ pub(super) fn analyse(
     let mut table = Table::new(vec!["lag_ps".to_string()]);
     let mut curves: Vec<Vec<f64>> = Vec::new();
     let mut push = |label: &str, s: Series, c: &crate::msd::MsdCurve| {
-        table.columns.push(format!("msd_{}_a2", label.to_lowercase()));
+        table.columns.push(format!("msd_{}_a2", column_token(label)));
         if curves.is_empty() {
             curves.push(c.lag_ps.clone());
         }
@@ -292,4 +292,23 @@ pub(super) fn analyse(
         md: cfg.md.clone(),
         analysis: cfg.analysis.clone(),
     })
+}
+
+/// A series label as a CSV column token (docs/outputs.md): lower case, `@` as `_at_` and the
+/// decimal point as `p` (`gb@0.25nm_Ni` → `gb_at_0p25nm_ni`), anything else outside
+/// `[a-z0-9_]` as `_`.
+fn column_token(label: &str) -> String {
+    let mut s = String::new();
+    for c in label.chars() {
+        match c {
+            '@' => s.push_str("_at_"),
+            '.' => s.push('p'),
+            c if c.is_ascii_alphanumeric() => s.push(c.to_ascii_lowercase()),
+            _ => s.push('_'),
+        }
+    }
+    while s.contains("__") {
+        s = s.replace("__", "_");
+    }
+    s.trim_matches('_').to_string()
 }

@@ -125,7 +125,7 @@ pub(super) fn finish(
     let mut notes = Vec::new();
     for r in runs.iter().filter(|r| regime_word(r) == "not_reached") {
         notes.push(format!(
-            "{} {} K: the MSD is not linear over the window [{}, {}] ps: its D values are upper bounds (run longer, or hotter)",
+            "{} {} K: the MSD is not linear over the window [{:.4}, {:.4}] ps: its D values are upper bounds (run longer, or hotter)",
             r.system, r.t_k, r.window_ps[0], r.window_ps[1]
         ));
     }

@@ -350,35 +350,22 @@ fn run_from(
     Ok(summary)
 }
 
-/// Rows of a `press.csv` written by this module (NaN allowed: no punch while settling).
+/// Rows of a `press.csv` written by this module (an empty cell is NaN: no punch while settling;
+/// the phase is a name, core::io::CATEGORIES).
 fn read_series(path: &Path) -> Result<Vec<Vec<f64>>, InputError> {
     let text = std::fs::read_to_string(path).map_err(|source| InputError::Read { path: path.to_path_buf(), source })?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
-    if header != COLUMNS {
+    if text.lines().filter(|l| !l.trim().is_empty()).count() == 1 && text.trim() == COLUMNS.join(",") {
+        return Ok(Vec::new());
+    }
+    let t = Table::parse_csv(&text, path, &[], &COLUMNS)?;
+    if t.columns != COLUMNS {
         return Err(InputError::Table {
             file: path.to_path_buf(),
             line: 1,
             message: format!("expected the columns {}", COLUMNS.join(",")),
         });
     }
-    let mut rows = Vec::new();
-    for (k, l) in lines.enumerate() {
-        // an empty cell is a value not defined for the row (the punch while settling)
-        let r: Result<Vec<f64>, _> =
-            l.split(',').map(|x| if x.trim().is_empty() { Ok(f64::NAN) } else { x.trim().parse::<f64>() }).collect();
-        match r {
-            Ok(r) if r.len() == COLUMNS.len() => rows.push(r),
-            _ => {
-                return Err(InputError::Table {
-                    file: path.to_path_buf(),
-                    line: k + 2,
-                    message: format!("expected {} numbers", COLUMNS.len()),
-                })
-            }
-        }
-    }
-    Ok(rows)
+    Ok(t.rows)
 }
 
 fn shift_schedule(c: &mut PunchControl, t0: f64) {
