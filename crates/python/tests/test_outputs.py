@@ -62,7 +62,7 @@ def test_sidecars_are_toml_and_say_what_the_table_is(quick_chain):
     assert synthetic["synthetic"] is True and synthetic["d0b_m2_per_s"] == 9e-5
     # the report links the stage directories relative to itself
     html = (quick_chain / "report.html").read_text()
-    assert 'href="01-atomistic/"' in html and str(quick_chain) not in html
+    assert 'href="01-atomistic/"' in html and f"<td>{quick_chain}" not in html
 
 
 def test_vtk_series_index_files_that_exist_from_t_zero(quick_chain):

@@ -17,6 +17,11 @@ ETA0, GAMMA, R0, RHO0 = 4.0e10, 2.0, 3.97e-6, 0.65
 SKOROKHOD = {"model": "skorokhod", "eta0_pa_s": ETA0, "surface_energy_j_m2": GAMMA, "particle_radius_m": R0}
 
 
+def arrays_equal(a, b):
+    """Equal arrays, NaN equal to NaN in a numeric column (a column of names has no NaN)."""
+    return np.array_equal(a, b, equal_nan=np.asarray(a).dtype.kind == "f")
+
+
 def free_closed_form(t):
     return 1 - (1 - RHO0) * np.exp(-3 * (3 * GAMMA / R0) * np.asarray(t) / (4 * ETA0))
 
@@ -56,7 +61,7 @@ def test_dem_press_reaches_the_target_in_equilibrium_and_is_thread_independent()
     assert r1.kind == "dem_press" and r1.main == "press" and (r1.out_dir / "press.csv").exists()
     for c in r1.columns:
         if c != "wall_s":
-            assert np.array_equal(r1.tables["press"][c], r2.tables["press"][c], equal_nan=True), c
+            assert arrays_equal(r1.tables["press"][c], r2.tables["press"][c]), c
     s, last = r1.summary, r1.frame().iloc[-1]
     assert abs(s["axial_stress_pa"] / 30e6 - 1) < 1e-3
     assert last["axial_stress_pa"] == s["axial_stress_pa"] and last["relative_density"] == s["relative_density"]
@@ -70,7 +75,7 @@ def test_dem_press_reaches_the_target_in_equilibrium_and_is_thread_independent()
     # E = 188 GPa stays between loose random packing (0.55 inside, less at the walls) and 0.7
     rho = r1["relative_density"]
     phase = r1["phase"]
-    assert rho[phase == 1][-1] > rho[phase == 0][-1]
+    assert rho[phase == "pressing"][-1] > rho[phase == "settling"][-1]
     assert 0.45 < s["relative_density"] < 0.7 and s["relative_density_inner"] > s["relative_density"]
     assert (r1.out_dir / "config.toml").exists() and (r1.out_dir / "summary.json").exists()
 
@@ -323,7 +328,7 @@ def test_run_chain_on_a_tiny_case_is_reproducible_and_reused(tmp_path):
     same = ss.dem_sinter(sdir / "sinter.toml", out="again", d0b=io.read_summary(sdir)["d0b_m2_s"])
     chain_table = r.tables["sintering/sinter"]
     for c in chain_table:
-        assert np.array_equal(chain_table[c], same.tables["sinter"][c], equal_nan=True), c
+        assert arrays_equal(chain_table[c], same.tables["sinter"][c]), c
 
     d0b = next(s for s in stages if s["name"] == "calibration")["summary"]["d0b_m2_s"]
     assert 4.5e-5 < d0b < 1.8e-4, d0b
