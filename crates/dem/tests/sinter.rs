@@ -234,6 +234,18 @@ fn tiny_end_to_end_run_writes_outputs_and_densifies() {
     let last_necks = std::fs::read_to_string(r.out_dir.join(format!("necks_{:05}.vtp", tp.len() - 1))).unwrap();
     assert!(last_necks.contains(&format!("NumberOfLines=\"{}\"", last("sintering_contacts") as usize)), "necks");
     assert!(last_necks.contains("Name=\"neck_radius_m\""));
+    // the density profiles hold all the solid: their volume-weighted means are the overall
+    // relative density of the end state (to the Gauss–Legendre quadrature of the partial
+    // sphere–ring volumes, 1e-4 here)
+    let (rad, ax) = (&r.density_profile_radial, &r.density_profile_axial);
+    assert!(rad.len() >= 2 && ax.len() >= 2);
+    let n = rad.len() as f64;
+    let mean_r: f64 = rad.iter().enumerate().map(|(i, p)| p[1] * ((i + 1).pow(2) - i.pow(2)) as f64 / (n * n)).sum();
+    let mean_z: f64 = ax.iter().map(|p| p[1]).sum::<f64>() / ax.len() as f64;
+    for m in [mean_r, mean_z] {
+        assert!((m - r.relative_density_final).abs() < 1e-4, "{m} vs {}", r.relative_density_final);
+    }
+    assert!(r.out_dir.join("density-profile-radial.csv").exists() && r.out_dir.join("density-profile-axial.csv").exists());
     let _ = std::fs::remove_dir_all(&d);
 }
 

@@ -133,7 +133,77 @@ pub fn sphere_in_cylinder_volume(c: DVec3, rs: f64, rc: f64, z0: f64, z1: f64) -
     v
 }
 
+/// The solid fraction of a die specimen in rings × slices: `n_r` rings of equal width from the
+/// axis to the die wall and `n_z` slices of equal height from the bottom to the top of the
+/// column; `solid[k * n_r + i]` is the solid volume in ring i of slice k (exact sphere–cylinder
+/// intersections, [`sphere_in_cylinder_volume`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DensityMap {
+    pub radius: f64,
+    pub bottom: f64,
+    pub height: f64,
+    pub n_r: usize,
+    pub n_z: usize,
+    pub solid: Vec<f64>,
+}
+
+impl DensityMap {
+    fn ring_area(&self, i: usize) -> f64 {
+        let dr = self.radius / self.n_r as f64;
+        std::f64::consts::PI * dr * dr * (((i + 1) * (i + 1)) as f64 - (i * i) as f64)
+    }
+
+    /// (ring mid radius, relative density) over the column's whole height.
+    pub fn radial(&self) -> Vec<(f64, f64)> {
+        let dr = self.radius / self.n_r as f64;
+        (0..self.n_r)
+            .map(|i| {
+                let v: f64 = (0..self.n_z).map(|k| self.solid[k * self.n_r + i]).sum();
+                ((i as f64 + 0.5) * dr, v / (self.ring_area(i) * self.height))
+            })
+            .collect()
+    }
+
+    /// (slice mid height above the bottom, relative density) over the whole die section.
+    pub fn axial(&self) -> Vec<(f64, f64)> {
+        let dz = self.height / self.n_z as f64;
+        let area = std::f64::consts::PI * self.radius * self.radius;
+        (0..self.n_z)
+            .map(|k| {
+                let v: f64 = self.solid[k * self.n_r..(k + 1) * self.n_r].iter().sum();
+                ((k as f64 + 0.5) * dz, v / (area * dz))
+            })
+            .collect()
+    }
+}
+
 impl<L: ContactLaw> World<L> {
+    /// The solid fraction in `n_r` rings × `n_z` slices of the die column ([`DensityMap`]).
+    pub fn density_map(&self, n_r: usize, n_z: usize) -> DensityMap {
+        let (n_r, n_z) = (n_r.max(1), n_z.max(1));
+        let (radius, bottom, height) = (self.die.radius, self.die.bottom_z, self.column_height());
+        let (dr, dz) = (radius / n_r as f64, height / n_z as f64);
+        let mut solid = vec![0.0; n_r * n_z];
+        let p = &self.particles;
+        for i in 0..p.len() {
+            let (c, rs) = (p.pos[i], p.radius[i]);
+            let d = (c.x * c.x + c.y * c.y).sqrt();
+            let (i0, i1) = ((((d - rs) / dr).floor().max(0.0)) as usize, (((d + rs) / dr).ceil() as usize).min(n_r));
+            let (k0, k1) =
+                ((((c.z - rs - bottom) / dz).floor().max(0.0)) as usize, (((c.z + rs - bottom) / dz).ceil().max(0.0) as usize).min(n_z));
+            for k in k0..k1 {
+                let (z0, z1) = (bottom + k as f64 * dz, bottom + (k + 1) as f64 * dz);
+                let mut inside = if i0 == 0 { 0.0 } else { sphere_in_cylinder_volume(c, rs, i0 as f64 * dr, z0, z1) };
+                for ring in i0..i1 {
+                    let outer = sphere_in_cylinder_volume(c, rs, (ring + 1) as f64 * dr, z0, z1);
+                    solid[k * n_r + ring] += outer - inside;
+                    inside = outer;
+                }
+            }
+        }
+        DensityMap { radius, bottom, height, n_r, n_z, solid }
+    }
+
     /// Top of the powder column above the bottom plate (punch height when there is a punch).
     pub fn column_height(&self) -> f64 {
         match self.die.height() {

@@ -239,6 +239,14 @@ pub struct SinterSummary {
     pub max_unbalanced_force_ratio: f64,
     pub max_pressure_error_hold: f64,
     pub lost_contact_states: u64,
+    /// The relative density at the end of the cycle in rings of the column (ring mid radius m,
+    /// ρ) over its whole height, and in slices (mid height above the bottom m, ρ) over the whole
+    /// section, bins about two mean diameters wide (`density-profile-radial.csv`,
+    /// `density-profile-axial.csv`; docs/dem.md).
+    #[serde(default)]
+    pub density_profile_radial: Vec<[f64; 2]>,
+    #[serde(default)]
+    pub density_profile_axial: Vec<[f64; 2]>,
     /// What the run did not reach (the cold pressing's target pressure), also printed.
     #[serde(default)]
     pub warnings: Vec<String>,

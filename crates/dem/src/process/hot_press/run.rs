@@ -284,6 +284,27 @@ fn cycle_steps(s: &SinterSetup) -> (u64, (u64, u64)) {
     (interval_steps(s, s.csv_every_s), ((s.hold.0 / s.dt).round() as u64, (s.hold.1 / s.dt).round() as u64))
 }
 
+/// The end state's radial and axial density profiles ([`crate::engine::measure::DensityMap`],
+/// bins of about two mean diameters, at least 2) as CSV beside `sinter.csv`.
+type Profile = Vec<[f64; 2]>;
+fn write_profiles(w: &World<SinteringLaw>, dir: &std::path::Path) -> Result<(Profile, Profile), InputError> {
+    let n = w.particles.len().max(1);
+    let d_mean = 2.0 * w.particles.radius.iter().sum::<f64>() / n as f64;
+    let bins = |l: f64| ((l / (2.0 * d_mean)).round() as usize).max(2);
+    let map = w.density_map(bins(w.die.radius), bins(w.column_height()));
+    let mut out = Vec::new();
+    for (name, col, prof) in [("radial", "r_m", map.radial()), ("axial", "z_m", map.axial())] {
+        let mut t = Table::new([col, "relative_density"]);
+        for &(x, rho) in &prof {
+            t.push(vec![x, rho]);
+        }
+        t.write_csv(&dir.join(format!("density-profile-{name}.csv")))?;
+        out.push(prof.into_iter().map(|(x, r)| [x, r]).collect());
+    }
+    let axial = out.pop().unwrap_or_default();
+    Ok((out.pop().unwrap_or_default(), axial))
+}
+
 /// An output interval of the cycle in steps (u64::MAX for 0: none), rounded up to a multiple of
 /// the cold step (`cold_step_multiple` steps): a stop inside a cold step left the loop out of
 /// its cold mode, and the mass-scale switches that followed shook the compact (default VTK
@@ -499,6 +520,7 @@ fn cycle(
     let extra = at(done, f_cur, f_built, cold_mode, &rows, stage_wall);
     crate::engine::checkpoint::save(&ckpt, &w, &extra, s.press.config_hash)?;
     let plots = plot(&rows.table, &dir, &s.press.title)?;
+    let (radial, axial) = write_profiles(&w, &dir)?;
     let checks = rows.checks;
     let hold = checks.at_hold_start.unwrap_or(last.measure);
     let hold_end = checks.at_hold_end.unwrap_or(last.measure);
@@ -537,6 +559,8 @@ fn cycle(
         max_unbalanced_force_ratio: checks.max_unbalanced_force,
         max_pressure_error_hold: checks.max_pressure_error_hold,
         lost_contact_states: w.lost_states,
+        density_profile_radial: radial,
+        density_profile_axial: axial,
         warnings: crate::process::press::pressure_shortfall(s.press.target_pressure, green.axial_stress_pa).into_iter().collect(),
         out_dir: dir.clone(),
         csv,
