@@ -97,7 +97,7 @@ elements_radial = {2 * n_r}
 elements_axial = {3 * n_z}
 
 [output]
-dir = "{out.resolve()}"
+directory = "{out.resolve()}"
 frames = 1
 """
     (out / "case.toml").write_text(case)
