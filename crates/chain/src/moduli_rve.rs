@@ -577,7 +577,7 @@ pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn
                 s.rve.pressures_pa.iter().map(|p| format!("{}", p / 1e6)).collect::<Vec<_>>().join(", "),
                 t_hold,
                 opts.window_s,
-                crate::moduli_study::beside(&src.press.config, out)
+                crate::pipeline::beside(&src.press.config, out)
             ),
             created_by: format!("sinter moduli {}", crate::code_version()),
             material: String::new(),

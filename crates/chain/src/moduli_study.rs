@@ -277,7 +277,7 @@ pub fn study(setup: &SinterSetup, cfg: &ModuliConfig, out: &Path, say: &dyn Fn(&
             "DEM die sintering at {:.1} MPa, {} K hold (sinter config {}); eq. 14 over {} s windows",
             fit_run.pressure_pa / 1e6,
             t_hold,
-            beside(&setup.press.config, out),
+            crate::pipeline::beside(&setup.press.config, out),
             cfg.window_s
         ),
         created_by: format!("sinter moduli {}", crate::code_version()),
@@ -286,7 +286,7 @@ pub fn study(setup: &SinterSetup, cfg: &ModuliConfig, out: &Path, say: &dyn Fn(&
         activation_energy_kj_mol: Some(setup.law.params.material.gb_diffusion.q_kj_mol()),
         // relative to the table's directory: right after the stage's directory is renamed from
         // its `.partial` name, or the run moved (issue 20)
-        runs: vec![beside(&fit_run.csv, out)],
+        runs: vec![crate::pipeline::beside(&fit_run.csv, out)],
         parameters: Default::default(),
     };
     let table = ModuliTable::from_samples(t_hold, prov, fit_run.table.clone())
@@ -415,12 +415,6 @@ pub fn study(setup: &SinterSetup, cfg: &ModuliConfig, out: &Path, say: &dyn Fn(&
     };
     write_json(&out.join("moduli.json"), &summary)?;
     Ok(summary)
-}
-
-/// `path` relative to `dir` when it lies inside it (what a table or report beside it cites), else
-/// as given.
-pub(crate) fn beside(path: &Path, dir: &Path) -> String {
-    path.strip_prefix(dir).map(|p| p.display().to_string()).unwrap_or_else(|_| path.display().to_string())
 }
 
 #[cfg(test)]

@@ -292,6 +292,12 @@ impl Pipeline {
     }
 }
 
+/// `path` relative to `dir` when it lies inside it (what a table or report beside it cites), else
+/// as given.
+pub(crate) fn beside(path: &Path, dir: &Path) -> String {
+    path.strip_prefix(dir).map(|p| p.display().to_string()).unwrap_or_else(|_| path.display().to_string())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
