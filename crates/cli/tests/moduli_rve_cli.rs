@@ -81,6 +81,17 @@ fn rve_study_writes_the_table_and_the_spreads() {
     // the continuum closure of the die path is reported for each pressure
     assert_eq!(v["closure"].as_array().unwrap().len(), 2);
     assert!(d.join("out/eta_v-rve.png").exists() && d.join("out/moduli-rve.json").exists());
+    // issue 20: each run's VTK series, the start and the end of the cycle: the particles, the
+    // periodic cell as its 12 edges, and the necks
+    for r in runs {
+        let rd = d.join("out").join(r["name"].as_str().unwrap());
+        for stem in ["particles", "walls", "necks"] {
+            let pvd = std::fs::read_to_string(rd.join(format!("{stem}.pvd"))).unwrap_or_else(|e| panic!("{}: {e}", rd.display()));
+            assert_eq!(pvd.matches("<DataSet").count(), 2, "{stem} of {}", rd.display());
+        }
+        let cell = std::fs::read_to_string(rd.join("walls_00001.vtp")).unwrap();
+        assert!(cell.contains("NumberOfPoints=\"8\"") && cell.contains("NumberOfLines=\"12\""), "{}", rd.display());
+    }
 }
 
 #[test]

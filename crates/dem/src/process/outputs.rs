@@ -212,7 +212,8 @@ pub fn frame_cold<L: ContactLaw>(set: &mut FrameSet, w: &World<L>) -> Result<Pat
 
 /// A VTK frame of a sintering world: the cold arrays, then the mean neck radius a/r of each
 /// particle's sintering contacts and their number; the walls; and the necks, a line per
-/// sintering contact between the centres with its neck radius `neck_radius_m` and `a/r` (r the
+/// sintering contact between the centres (in a periodic cell, the pairs that do not cross its
+/// boundary) with its neck radius `neck_radius_m` and `a/r` (r the
 /// pair's reduced radius 2 r_i r_j / (r_i + r_j)) as cell data (ParaView: Cell Data to Point
 /// Data, then Tube with the radius by the scalar draws them).
 pub fn frame_sintering(set: &mut FrameSet, w: &World<SinteringLaw>) -> Result<PathBuf, InputError> {
@@ -229,9 +230,13 @@ pub fn frame_sintering(set: &mut FrameSet, w: &World<SinteringLaw>) -> Result<Pa
                 sum[q] += st.neck / r;
                 cnt[q] += 1;
             }
-            lines.push([i as i32, j as i32]);
-            neck_m.push(st.neck);
-            neck_r.push(st.neck / r);
+            // in a periodic cell a pair across the boundary would be a line through the box
+            let across = w.cell.as_ref().is_some_and(|c| (p.pos[i] - p.pos[j]).length() > 0.5 * c.lengths.min_element());
+            if !across {
+                lines.push([i as i32, j as i32]);
+                neck_m.push(st.neck);
+                neck_r.push(st.neck / r);
+            }
         }
     }
     let neck: Vec<f64> = sum.iter().zip(&cnt).map(|(s, &c)| if c > 0 { s / c as f64 } else { 0.0 }).collect();

@@ -9,6 +9,7 @@ use crate::engine::cell::{AxisControl, PeriodicCell};
 use crate::engine::world::{World, WorldParams};
 use crate::laws::sintering::{SinterState, SinteringLaw};
 use crate::process::hot_press::{mean_contact_radius, mean_neck};
+use crate::process::outputs::{frame_sintering, FrameSet};
 use crate::process::quasi_static::AdaptiveStep;
 use glam::DVec3;
 use serde::Serialize;
@@ -597,6 +598,10 @@ pub fn cycle(
     let (hold0, hold1) = src.hold;
     let control_from = s.rve.control_from_k.unwrap_or(src.law.params.t_start);
     let csv_dt = s.rve.csv_every_s;
+    // VTK frames at the start of the cycle and at its end (particles, the periodic cell's edges,
+    // the necks; docs/outputs.md)
+    let mut frames = FrameSet::new(out_dir, w.time);
+    frame_sintering(&mut frames, &w)?;
     let mut table = Table::new(COLUMNS);
     let row0 = measure_row(&w, 1, 0.0, p, 0.0, &ctrl);
     table.push(row0.values());
@@ -732,6 +737,7 @@ pub fn cycle(
         }
     }
     sinterscale_core::progress::finish(&spec.name());
+    frame_sintering(&mut frames, &w)?;
     let csv = out_dir.join("rve.csv");
     table.write_csv(&csv)?;
     let (neck, _) = mean_neck(&w);
