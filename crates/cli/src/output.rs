@@ -65,7 +65,7 @@ fn human(v: f64) -> String {
 
 impl sinterscale_core::progress::Sink for BarSink {
     fn advance(&self, task: &str, done: f64, total: f64, unit: &str) {
-        if self.verbosity == Verbosity::Quiet || total.is_nan() || total <= 0.0 {
+        if total.is_nan() || total <= 0.0 {
             return;
         }
         let mut guard = ACTIVE.lock().unwrap_or_else(|p| p.into_inner());
@@ -126,6 +126,11 @@ impl sinterscale_core::progress::Sink for BarSink {
 /// Installs the progress display for this process (once; later calls do nothing).
 pub fn install_progress(verbosity: Verbosity) {
     let terminal = std::io::stderr().is_terminal();
+    // no sink where nothing would be shown (--quiet, or no terminal without -v): the loops'
+    // reports then cost one atomic load instead of a lock per MD step
+    if verbosity == Verbosity::Quiet || !(terminal || verbosity == Verbosity::Verbose) {
+        return;
+    }
     sinterscale_core::progress::set_sink(Box::new(BarSink { terminal, verbosity }));
 }
 

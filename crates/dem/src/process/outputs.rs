@@ -160,8 +160,8 @@ fn ids<L: ContactLaw>(w: &World<L>) -> Array<'static> {
     Array::I32 { name: "id", components: 1, values: w.particles.id.iter().map(|&c| c as i32).collect() }
 }
 
-/// Segments of the die's circles: the wall is a 64-sided prism, within 0.12 % of the
-/// cylinder's area.
+/// Segments of the die's circles: the wall is a 64-sided prism inscribed in the cylinder (its
+/// perimeter 0.04 % and its section 0.16 % below the circle's: sin(π/64)/(π/64), sin(2π/64)/(2π/64)).
 const DIE_SEGMENTS: usize = 64;
 
 /// The walls of a world as a piece: for a die, the cylinder from the bottom to the punch (or to
