@@ -232,3 +232,31 @@ fn mass_scaling_keeps_a_quasi_static_press_unchanged() {
     assert!((b.relative_density / a.relative_density - 1.0).abs() < 5e-4);
     assert!(b.kinetic_energy_j / b.elastic_energy_j < 1e-2 && b.unbalanced_force_ratio < 1e-2);
 }
+
+/// The density map of the column's bulk (the column less a layer at the die wall, the bottom and
+/// the top) holds the solid of that region: its volume-weighted mean is the relative density of
+/// the same cylinder computed in one piece (`relative_density_inner`, a single sphere–cylinder
+/// integral per sphere instead of differences of ring cylinders), to the Gauss–Legendre
+/// quadrature (1e-4); with no layer it is the column's relative density.
+#[test]
+fn the_bulk_density_map_holds_the_bulk_solid() {
+    use sinterscale_dem::engine::measure::InnerCylinder;
+    let w = column(400, 30e-6, 0.3, 0.3, 7);
+    let layer = 8e-6;
+    for (margin, n_r, n_z) in [(0.0, 4, 6), (layer, 3, 5)] {
+        let m = w.density_map_within(margin, n_r, n_z);
+        let n = m.n_r as f64;
+        let mean_r: f64 = m.radial().iter().enumerate().map(|(i, p)| p.1 * ((i + 1).pow(2) - i.pow(2)) as f64 / (n * n)).sum();
+        let mean_z: f64 = m.axial().iter().map(|p| p.1).sum::<f64>() / m.n_z as f64;
+        let whole = if margin == 0.0 {
+            w.relative_density()
+        } else {
+            w.relative_density_inner(InnerCylinder { radius: 30e-6 - margin, margin })
+        };
+        assert!(whole > 0.1, "{whole}");
+        for got in [mean_r, mean_z] {
+            assert!((got - whole).abs() < 1e-4, "margin {margin}: {got} vs {whole}");
+        }
+        assert!((m.radius - (30e-6 - margin)).abs() < 1e-15 && (m.height - (w.column_height() - 2.0 * margin)).abs() < 1e-15);
+    }
+}

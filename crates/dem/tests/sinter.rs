@@ -246,6 +246,13 @@ fn tiny_end_to_end_run_writes_outputs_and_densifies() {
         assert!((m - r.relative_density_final).abs() < 1e-4, "{m} vs {}", r.relative_density_final);
     }
     assert!(r.out_dir.join("density-profile-radial.csv").exists() && r.out_dir.join("density-profile-axial.csv").exists());
+    // the bulk profiles (a layer of one mean diameter left out at every wall) lie inside the
+    // column less that layer
+    let (rb, ab, layer) = (&r.density_profile_radial_bulk, &r.density_profile_axial_bulk, r.wall_layer_m);
+    assert!((layer - 8e-6).abs() < 0.5e-6 && rb.len() >= 2 && ab.len() >= 2, "{layer} {rb:?} {ab:?}");
+    let h_end = *t.column("punch_height_m").unwrap().last().unwrap();
+    assert!(rb.iter().all(|p| p[0] < 25e-6 - layer) && ab.iter().all(|p| p[0] > layer && p[0] < h_end - layer), "{rb:?} {ab:?}");
+    assert!(r.out_dir.join("density-profile-radial-bulk.csv").exists() && r.out_dir.join("density-profile-axial-bulk.csv").exists());
     let _ = std::fs::remove_dir_all(&d);
 }
 

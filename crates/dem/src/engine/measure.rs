@@ -180,8 +180,18 @@ impl DensityMap {
 impl<L: ContactLaw> World<L> {
     /// The solid fraction in `n_r` rings × `n_z` slices of the die column ([`DensityMap`]).
     pub fn density_map(&self, n_r: usize, n_z: usize) -> DensityMap {
+        self.density_map_within(0.0, n_r, n_z)
+    }
+
+    /// [`Self::density_map`] of the column less a layer `margin` thick at the die wall, the
+    /// bottom and the top: the bulk, where a continuum's density can be compared (a packing
+    /// against a flat wall is looser within about one diameter of it, a geometric layer a
+    /// continuum does not have). The map's `radius`, `bottom` and `height` are the region's.
+    pub fn density_map_within(&self, margin: f64, n_r: usize, n_z: usize) -> DensityMap {
         let (n_r, n_z) = (n_r.max(1), n_z.max(1));
-        let (radius, bottom, height) = (self.die.radius, self.die.bottom_z, self.column_height());
+        let margin = margin.max(0.0);
+        let (radius, bottom, height) =
+            (self.die.radius - margin, self.die.bottom_z + margin, (self.column_height() - 2.0 * margin).max(0.0));
         let (dr, dz) = (radius / n_r as f64, height / n_z as f64);
         let mut solid = vec![0.0; n_r * n_z];
         let p = &self.particles;

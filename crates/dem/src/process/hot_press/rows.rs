@@ -247,6 +247,16 @@ pub struct SinterSummary {
     pub density_profile_radial: Vec<[f64; 2]>,
     #[serde(default)]
     pub density_profile_axial: Vec<[f64; 2]>,
+    /// The same over the bulk: the column less `wall_layer_m` (one mean diameter) at the die
+    /// wall, the bottom and the punch, where a continuum can be compared (a packing against a
+    /// flat wall is looser within a diameter of it); heights above the bottom. Empty when the
+    /// bulk is under two diameters across (`density-profile-*-bulk.csv`).
+    #[serde(default)]
+    pub density_profile_radial_bulk: Vec<[f64; 2]>,
+    #[serde(default)]
+    pub density_profile_axial_bulk: Vec<[f64; 2]>,
+    #[serde(default)]
+    pub wall_layer_m: f64,
     /// What the run did not reach (the cold pressing's target pressure), also printed.
     #[serde(default)]
     pub warnings: Vec<String>,

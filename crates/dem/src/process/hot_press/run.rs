@@ -285,24 +285,45 @@ fn cycle_steps(s: &SinterSetup) -> (u64, (u64, u64)) {
 }
 
 /// The end state's radial and axial density profiles ([`crate::engine::measure::DensityMap`],
-/// bins of about two mean diameters, at least 2) as CSV beside `sinter.csv`.
-type Profile = Vec<[f64; 2]>;
-fn write_profiles(w: &World<SinteringLaw>, dir: &std::path::Path) -> Result<(Profile, Profile), InputError> {
+/// bins of about two mean diameters, at least 2) as CSV beside `sinter.csv`: over the whole
+/// column (`density-profile-{radial,axial}.csv`) and over its bulk, the column less one mean
+/// diameter at the die wall, the bottom and the punch (`density-profile-{radial,axial}-bulk.csv`;
+/// left out when the bulk would be under two diameters across). Heights are above the bottom.
+#[derive(Debug, Default)]
+struct Profiles {
+    radial: Vec<[f64; 2]>,
+    axial: Vec<[f64; 2]>,
+    radial_bulk: Vec<[f64; 2]>,
+    axial_bulk: Vec<[f64; 2]>,
+    wall_layer_m: f64,
+}
+
+fn write_profiles(w: &World<SinteringLaw>, dir: &std::path::Path) -> Result<Profiles, InputError> {
     let n = w.particles.len().max(1);
     let d_mean = 2.0 * w.particles.radius.iter().sum::<f64>() / n as f64;
     let bins = |l: f64| ((l / (2.0 * d_mean)).round() as usize).max(2);
-    let map = w.density_map(bins(w.die.radius), bins(w.column_height()));
-    let mut out = Vec::new();
-    for (name, col, prof) in [("radial", "r_m", map.radial()), ("axial", "z_m", map.axial())] {
-        let mut t = Table::new([col, "relative_density"]);
-        for &(x, rho) in &prof {
-            t.push(vec![x, rho]);
+    let (radius, height) = (w.die.radius, w.column_height());
+    let write = |suffix: &str, margin: f64| -> Result<[Vec<[f64; 2]>; 2], InputError> {
+        let map = w.density_map_within(margin, bins(radius - margin), bins(height - 2.0 * margin));
+        let mut out = [Vec::new(), Vec::new()];
+        for (slot, (name, col, prof)) in out.iter_mut().zip([("radial", "r_m", map.radial()), ("axial", "z_m", map.axial())]) {
+            let shift = if name == "axial" { margin } else { 0.0 };
+            let mut t = Table::new([col, "relative_density"]);
+            for &(x, rho) in &prof {
+                t.push(vec![x + shift, rho]);
+                slot.push([x + shift, rho]);
+            }
+            t.write_csv(&dir.join(format!("density-profile-{name}{suffix}.csv")))?;
         }
-        t.write_csv(&dir.join(format!("density-profile-{name}.csv")))?;
-        out.push(prof.into_iter().map(|(x, r)| [x, r]).collect());
+        Ok(out)
+    };
+    let [radial, axial] = write("", 0.0)?;
+    let mut p = Profiles { radial, axial, ..Profiles::default() };
+    if radius > 3.0 * d_mean && height > 4.0 * d_mean {
+        let [rb, ab] = write("-bulk", d_mean)?;
+        (p.radial_bulk, p.axial_bulk, p.wall_layer_m) = (rb, ab, d_mean);
     }
-    let axial = out.pop().unwrap_or_default();
-    Ok((out.pop().unwrap_or_default(), axial))
+    Ok(p)
 }
 
 /// An output interval of the cycle in steps (u64::MAX for 0: none), rounded up to a multiple of
@@ -520,7 +541,7 @@ fn cycle(
     let extra = at(done, f_cur, f_built, cold_mode, &rows, stage_wall);
     crate::engine::checkpoint::save(&ckpt, &w, &extra, s.press.config_hash)?;
     let plots = plot(&rows.table, &dir, &s.press.title)?;
-    let (radial, axial) = write_profiles(&w, &dir)?;
+    let profiles = write_profiles(&w, &dir)?;
     let checks = rows.checks;
     let hold = checks.at_hold_start.unwrap_or(last.measure);
     let hold_end = checks.at_hold_end.unwrap_or(last.measure);
@@ -559,8 +580,11 @@ fn cycle(
         max_unbalanced_force_ratio: checks.max_unbalanced_force,
         max_pressure_error_hold: checks.max_pressure_error_hold,
         lost_contact_states: w.lost_states,
-        density_profile_radial: radial,
-        density_profile_axial: axial,
+        density_profile_radial: profiles.radial,
+        density_profile_axial: profiles.axial,
+        density_profile_radial_bulk: profiles.radial_bulk,
+        density_profile_axial_bulk: profiles.axial_bulk,
+        wall_layer_m: profiles.wall_layer_m,
         warnings: crate::process::press::pressure_shortfall(s.press.target_pressure, green.axial_stress_pa).into_iter().collect(),
         out_dir: dir.clone(),
         csv,
