@@ -423,6 +423,32 @@ mod tests {
     use sinterscale_core::arrhenius::Arrhenius;
     use sinterscale_dem::laws::SinterMaterial;
 
+    /// Every shipped study file loads, with its die config (and its `[rve]` section) checked as
+    /// `sinter moduli` checks them before it runs.
+    #[test]
+    fn the_example_studies_load() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/moduli");
+        let mut n = 0;
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let path = e.unwrap().path();
+            if path.extension().is_none_or(|x| x != "toml") {
+                continue;
+            }
+            let cfg = load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            let die = path.parent().unwrap().join(&cfg.sinter);
+            match cfg.rve.clone() {
+                Some(rve) => {
+                    RveSetup::load(&die, rve, &path, std::env::temp_dir()).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+                }
+                None => {
+                    sinterscale_dem::process::hot_press::load(&die).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+                }
+            }
+            n += 1;
+        }
+        assert!(n >= 5, "{n} study files");
+    }
+
     /// The one temperature normalisation: the continuum's scaling factor η(T)/η(T_hold) is the
     /// ratio of the DEM's η_ref = k_B T r³/(D_gb δ Ω) at the two temperatures (D0, δ, Ω, r
     /// cancel), to round-off.

@@ -248,11 +248,8 @@ fn the_bulk_density_map_holds_the_bulk_solid() {
         let n = m.n_r as f64;
         let mean_r: f64 = m.radial().iter().enumerate().map(|(i, p)| p.1 * ((i + 1).pow(2) - i.pow(2)) as f64 / (n * n)).sum();
         let mean_z: f64 = m.axial().iter().map(|p| p.1).sum::<f64>() / m.n_z as f64;
-        let whole = if margin == 0.0 {
-            w.relative_density()
-        } else {
-            w.relative_density_inner(InnerCylinder { radius: 30e-6 - margin, margin })
-        };
+        let whole =
+            if margin == 0.0 { w.relative_density() } else { w.relative_density_inner(InnerCylinder { radius: 30e-6 - margin, margin }) };
         assert!(whole > 0.1, "{whole}");
         for got in [mean_r, mean_z] {
             assert!((got - whole).abs() < 1e-4, "margin {margin}: {got} vs {whole}");
