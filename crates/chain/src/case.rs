@@ -3,6 +3,7 @@
 //! and the inputs it names, resolved: the material card, the MD study, the DEM die config (parsed
 //! once into its struct; each stage edits a copy), the measured curve.
 
+pub use crate::moduli_rve::TableSource;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use sinterscale_core::config::{parse_toml, Checker};
@@ -11,6 +12,7 @@ use sinterscale_core::material::MaterialCard;
 use sinterscale_core::InputError;
 use sinterscale_dem::process::config::{DieConfig, DistributionSection};
 use sinterscale_dem::process::hot_press::{self, SinterSetup};
+use sinterscale_dem::process::rve::{RveSection, StressPath};
 use std::path::{Path, PathBuf};
 
 /// The chain's case file. Every section is optional; missing values take the built-in case.
@@ -102,6 +104,15 @@ pub struct ModuliSection {
     pub pressures_pa: Option<Vec<f64>>,
     /// Moving-window width, s (default 120).
     pub window_s: Option<f64>,
+    /// Where the moduli table handed to `macro` and `part` comes from: `"rve"` (default: a
+    /// periodic cell on the die path at the study's pressures, the material's moduli,
+    /// docs/rve.md) or `"die"` (the die specimen's highest pressure, walls and friction
+    /// included). The die specimen's pressure study runs either way (the paper's Fig. 7).
+    pub source: Option<TableSource>,
+    /// Spheres in the periodic cell (default 1000; 300 with --quick).
+    pub rve_particles: Option<usize>,
+    /// Packing seeds of the cell (default [1]); every pressure runs on each packing.
+    pub rve_seeds: Option<Vec<u64>>,
 }
 
 /// The part stage's specimen (defaults: the paper's laboratory specimen, [`defaults`]).
@@ -128,6 +139,11 @@ pub mod defaults {
     pub const SPECIMENS: usize = 4;
     pub const PRESSURES_PA: [f64; 3] = [5e6, 15e6, 30e6];
     pub const WINDOW_S: f64 = 120.0;
+    /// The moduli stage's periodic cell: 1000 spheres change η_v, η_s by a median 2–4 % against
+    /// 4000 (docs/rve.md); 300 for the quick profile. μ_pack 0.3 as the RVE example (ρ ≈ 0.608).
+    pub const RVE_PARTICLES: usize = 1000;
+    pub const RVE_PARTICLES_QUICK: usize = 300;
+    pub const RVE_PACKING_FRICTION: f64 = 0.3;
     pub const PART_RADIUS_M: f64 = 0.06;
     pub const PART_HEIGHT_M: f64 = 0.02;
     pub const PART_WALL_FRICTION: f64 = 0.3;
@@ -300,6 +316,25 @@ impl Case {
         self.config.moduli.window_s.unwrap_or(defaults::WINDOW_S)
     }
 
+    pub fn moduli_source(&self) -> TableSource {
+        self.config.moduli.source.unwrap_or_default()
+    }
+
+    /// The periodic cell of the moduli stage: the die path at the study's pressures, the
+    /// cell's size and seeds from `[moduli]`, the rest [`RveSection`]'s defaults.
+    pub fn moduli_rve(&self) -> RveSection {
+        let m = &self.config.moduli;
+        let n = if self.quick { defaults::RVE_PARTICLES_QUICK } else { defaults::RVE_PARTICLES };
+        RveSection {
+            particles: m.rve_particles.unwrap_or(n),
+            seeds: m.rve_seeds.clone().unwrap_or_else(|| vec![1]),
+            packing_friction: defaults::RVE_PACKING_FRICTION,
+            paths: vec![StressPath::Die],
+            pressures_pa: self.moduli_pressures(),
+            ..RveSection::default()
+        }
+    }
+
     /// The part stage's specimen with the defaults applied.
     pub fn part_spec(&self) -> crate::part::PartSpec {
         let p = &self.config.part;
@@ -369,6 +404,12 @@ fn load_config(path: Option<&Path>) -> Result<(ChainConfig, String)> {
     }
     if let Some(w) = cfg.moduli.window_s {
         c.positive("moduli.window_s", w)?;
+    }
+    if let Some(n) = cfg.moduli.rve_particles {
+        c.range("moduli.rve_particles", n as f64, Some((100.0, true)), Some((1e6, true)))?;
+    }
+    if cfg.moduli.rve_seeds.as_ref().is_some_and(|s| s.is_empty()) {
+        return Err(c.invalid("moduli.rve_seeds", "give at least one packing seed").into());
     }
     let part = &cfg.part;
     for (k, v) in [("part.radius_m", part.radius_m), ("part.height_m", part.height_m)] {

@@ -16,6 +16,7 @@ use sinterscale_core::densification::Curve;
 use sinterscale_core::io::{atomic_write, Table};
 use sinterscale_core::plot::{Figure, Series, Style};
 use sinterscale_dem::process::hot_press;
+use sinterscale_dem::process::rve::COLUMNS as RVE_COLUMNS;
 use std::path::{Path, PathBuf};
 
 /// The moduli stage's output and where it lies.
@@ -67,15 +68,30 @@ impl Stage for Macro {
             "relative density",
         );
         let mut rows = Vec::new();
-        let mut text = String::from("macro: continuum die model with the moduli table of the highest pressure, over each hold:\n");
-        for (k, r) in moduli.runs.iter().enumerate() {
-            let Some(od) = &r.out_dir else { continue };
-            let p = r.pressure_pa;
-            let t = Table::read_csv(
-                &moduli_dir.join(od).join("sinter.csv"),
-                &["time_s", "temperature_k", "relative_density", "stage"],
-                &hot_press::COLUMNS,
-            )?;
+        // the runs the table was measured on: the periodic cell's die runs (the first seed), or
+        // the die specimen's pressure study
+        let (mut text, refs, who): (String, Vec<(f64, PathBuf, &[&str])>, &str) = match &moduli.rve {
+            Some(rve) => (
+                String::from("macro: continuum die model with the periodic cell's moduli table, against its die runs over each hold:\n"),
+                rve.runs
+                    .iter()
+                    .filter(|r| r.seed == rve.seeds[0])
+                    .map(|r| (r.pressure_pa, moduli_dir.join(&r.csv), &RVE_COLUMNS[..]))
+                    .collect(),
+                "RVE",
+            ),
+            None => (
+                String::from("macro: continuum die model with the moduli table of the highest pressure, over each hold:\n"),
+                moduli
+                    .runs
+                    .iter()
+                    .filter_map(|r| Some((r.pressure_pa, moduli_dir.join(r.out_dir.as_ref()?).join("sinter.csv"), &hot_press::COLUMNS[..])))
+                    .collect(),
+                "DEM",
+            ),
+        };
+        for (k, (p, csv, columns)) in refs.into_iter().enumerate() {
+            let t = Table::read_csv(&csv, &["time_s", "temperature_k", "relative_density", "stage"], columns)?;
             let (ts, temps, rho) = (t.column("time_s").unwrap(), t.column("temperature_k").unwrap(), t.column("relative_density").unwrap());
             let hold: Vec<usize> = (0..ts.len()).filter(|&i| cycle.row_stage(ts[i]) == 2).collect();
             let (Some(&i0), Some(&i1)) = (hold.first(), hold.last()) else { continue };
@@ -122,7 +138,7 @@ impl Stage for Macro {
             let dev = hold.iter().map(|&i| (cont.at(ts[i] - t0) - rho[i]).abs()).fold(0.0, f64::max);
             let end = cont.at(dur);
             text.push_str(&format!(
-                "  {:>5.1} MPa: ρ {:.4} → continuum {:.4}, DEM {:.4}; largest |Δρ| over the hold {:.4}\n",
+                "  {:>5.1} MPa: ρ {:.4} → continuum {:.4}, {who} {:.4}; largest |Δρ| over the hold {:.4}\n",
                 p / 1e6,
                 rho0,
                 end,
@@ -138,7 +154,7 @@ impl Stage for Macro {
             });
             f.add(
                 Series::new(
-                    format!("DEM {:.0} MPa", p / 1e6),
+                    format!("{who} {:.0} MPa", p / 1e6),
                     hold.iter().map(|&i| ((ts[i] - t0) / 60.0, rho[i])).collect(),
                     Style::Points,
                 )
@@ -157,7 +173,14 @@ impl Stage for Macro {
         Ok(MacroOut {
             text,
             pressures: rows,
-            figures: vec![FigureRef::new("Macroscopic prediction with the DEM moduli table vs the DEM runs", "macro.png")],
+            figures: vec![FigureRef::new(
+                if moduli.rve.is_some() {
+                    "Macroscopic prediction with the periodic cell's moduli table vs its die runs"
+                } else {
+                    "Macroscopic prediction with the DEM moduli table vs the DEM runs"
+                },
+                "macro.png",
+            )],
         })
     }
 }

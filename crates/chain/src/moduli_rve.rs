@@ -399,6 +399,15 @@ fn pooled_table(runs: &[&[RveSample]]) -> Vec<(ModuliSample, f64)> {
         .collect()
 }
 
+/// Where the chain's moduli table comes from (`[moduli] source`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum TableSource {
+    #[default]
+    Rve,
+    Die,
+}
+
 /// The whole study into `out`: runs that are not there yet (or all, without reuse) are made
 /// first. `say` gets progress lines.
 pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn(&str) + Sync)) -> Result<RveModuliStudy> {
@@ -874,11 +883,13 @@ fn plots(
 }
 
 /// The die-specimen study's windowed moduli over η_ref (its moduli-<P>MPa.csv files beside the
-/// RVE study: `OUT/die/` or `OUT/../moduli/`), as (ρ, η_s/η_ref, η_v/η_ref) per file, each over
+/// RVE study: `OUT/die/`, `OUT/../moduli/` or `OUT/..`), as (ρ, η_s/η_ref, η_v/η_ref) per file, each over
 /// the η_ref its own study reports (moduli.json's `eta_ref_pa_s`).
 fn die_specimen_samples(out: &Path) -> Vec<DieSpecimenCurve> {
     let mut v = Vec::new();
-    for dir in [out.join("die"), out.join("..").join("moduli")] {
+    // beside the study (`OUT/die`), a `moduli` run beside it, or the chain's moduli stage
+    // (the RVE study in `05-moduli/rve`, the die specimen's in `05-moduli`)
+    for dir in [out.join("die"), out.join("..").join("moduli"), out.join("..")] {
         let Ok(study) = std::fs::read_to_string(dir.join("moduli.json")) else { continue };
         let Ok(j) = serde_json::from_str::<serde_json::Value>(&study) else { continue };
         let eref = j["eta_ref_pa_s"].as_f64().unwrap_or(f64::NAN);

@@ -61,9 +61,17 @@ pub struct PartOut {
     pub hold_temperature_k: f64,
     pub initial_relative_density: f64,
     pub initial_height_m: f64,
-    /// The DEM specimen's density at the end of the hold at the same pressure (the cross-check
-    /// of the frictionless part, which is the material point).
+    /// The DEM specimen's density at the end of the hold at the same pressure, overall (its
+    /// wall layers included) and in its inner cylinder (`relative_density_inner_end_of_hold`).
     pub dem_final_relative_density: f64,
+    #[serde(default)]
+    pub dem_final_relative_density_inner: Option<f64>,
+    /// The moduli table's source ("rve" or "die") and, for the RVE, its die run's density at the
+    /// end of the hold at the same pressure (first seed).
+    #[serde(default)]
+    pub table_source: String,
+    #[serde(default)]
+    pub rve_final_relative_density: Option<f64>,
     pub with_friction: PartRun,
     pub frictionless: PartRun,
     /// Dimensions after cooling to room temperature (free linear thermal contraction, at the
@@ -104,6 +112,18 @@ impl Stage for Part {
         let (ts, rho) = (t.column("time_s").unwrap(), t.column("relative_density").unwrap());
         let rho0 = rho[0];
         let dem_final = ts.iter().zip(rho).filter(|(t, _)| **t <= hold_end + 1e-6).map(|(_, r)| r).next_back().unwrap_or(rho0);
+        let dem_inner = std::fs::read_to_string(moduli_dir.join(run).join("summary.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+            .and_then(|j| j["relative_density_inner_end_of_hold"].as_f64())
+            .filter(|x| x.is_finite());
+        let source = match moduli.source {
+            crate::moduli_rve::TableSource::Rve => "rve",
+            crate::moduli_rve::TableSource::Die => "die",
+        };
+        let rve_final = moduli.rve.as_ref().and_then(|r| {
+            r.runs.iter().find(|x| x.pressure_pa == p && x.seed == r.seeds[0]).map(|x| (x.density_start, x.density_end_of_hold))
+        });
         // the DEM's thermal cycle up to the end of the hold (the part stays in the die)
         let mut schedule: Vec<[f64; 2]> = cycle.temperature.knots().iter().filter(|(t, _)| *t < hold_end).map(|&(t, y)| [t, y]).collect();
         schedule.push([hold_end, cycle.temperature.eval(hold_end)]);
@@ -156,7 +176,7 @@ impl Stage for Part {
         let cool = (-alpha * (t_hold - 293.15)).exp();
         let mut text = format!(
             "part: the laboratory specimen, {:.0} mm in diameter and {:.0} mm high after cold pressing (ρ0 = {rho0:.4}), hot-pressed at \
-             {:.0} MPa through the DEM's cycle to the end of the {:.0} K hold ({:.0} min), moduli table of the moduli stage, \
+             {:.0} MPa through the DEM's cycle to the end of the {:.0} K hold ({:.0} min), moduli table of the moduli stage ({source}), \
              {}×{} elements:\n",
             2e3 * spec.radius_m,
             1e3 * spec.height_m,
@@ -183,13 +203,20 @@ impl Stage for Part {
             1e3 * fr.height_m * cool,
             2e3 * fr.outer_radius_m * cool
         );
-        let _ = writeln!(
+        let _ = write!(
             text,
-            "  frictionless (the material point): ρ {:.4} (field spread {:.1e}); the DEM specimen at {:.0} MPa ends at {dem_final:.4}",
+            "  frictionless (the material point): ρ {:.4} (field spread {:.1e}); the DEM specimen at {:.0} MPa ends at {dem_final:.4} overall",
             nf.mean_relative_density,
             nf.max_relative_density - nf.min_relative_density,
             p / 1e6
         );
+        if let Some(x) = dem_inner {
+            let _ = write!(text, ", {x:.4} in its inner cylinder (its layers against the cold walls are looser, docs/dem.md)");
+        }
+        if let Some((a, b)) = rve_final {
+            let _ = write!(text, "; the periodic cell's die run from ρ {a:.4} ends at {b:.4}");
+        }
+        text.push('\n');
         Ok(PartOut {
             text,
             spec,
@@ -198,6 +225,9 @@ impl Stage for Part {
             initial_relative_density: rho0,
             initial_height_m: spec.height_m,
             dem_final_relative_density: dem_final,
+            dem_final_relative_density_inner: dem_inner,
+            table_source: source.to_string(),
+            rve_final_relative_density: rve_final.map(|x| x.1),
             room_temperature_height_m: fr.height_m * cool,
             room_temperature_diameter_m: 2.0 * fr.outer_radius_m * cool,
             with_friction: fr,
