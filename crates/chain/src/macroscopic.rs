@@ -17,6 +17,7 @@ use sinterscale_core::io::{atomic_write, Table};
 use sinterscale_core::plot::{Figure, Series, Style};
 use sinterscale_dem::process::hot_press;
 use sinterscale_dem::process::rve::COLUMNS as RVE_COLUMNS;
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 /// The moduli stage's output and where it lies.
@@ -70,13 +71,18 @@ impl Stage for Macro {
         let mut rows = Vec::new();
         // the runs the table was measured on: the periodic cell's die runs (the first seed), or
         // the die specimen's pressure study
-        let (mut text, refs, who): (String, Vec<(f64, PathBuf, &[&str])>, &str) = match &moduli.rve {
+        // (an RVE run is compared up to where it stayed quasi-static, as its moduli were read)
+        type Reference<'c> = (f64, PathBuf, &'c [&'c str], f64);
+        let (mut text, refs, who): (String, Vec<Reference>, &str) = match &moduli.rve {
             Some(rve) => (
-                String::from("macro: continuum die model with the periodic cell's moduli table, against its die runs over each hold:\n"),
+                String::from(
+                    "macro: continuum die model with the periodic cell's moduli table, against its die runs over each hold \
+                     (up to where a run stayed quasi-static):\n",
+                ),
                 rve.runs
                     .iter()
                     .filter(|r| r.seed == rve.seeds[0])
-                    .map(|r| (r.pressure_pa, moduli_dir.join(&r.csv), &RVE_COLUMNS[..]))
+                    .map(|r| (r.pressure_pa, moduli_dir.join(&r.csv), &RVE_COLUMNS[..], r.moduli_until_s))
                     .collect(),
                 "RVE",
             ),
@@ -85,16 +91,27 @@ impl Stage for Macro {
                 moduli
                     .runs
                     .iter()
-                    .filter_map(|r| Some((r.pressure_pa, moduli_dir.join(r.out_dir.as_ref()?).join("sinter.csv"), &hot_press::COLUMNS[..])))
+                    .filter_map(|r| {
+                        Some((
+                            r.pressure_pa,
+                            moduli_dir.join(r.out_dir.as_ref()?).join("sinter.csv"),
+                            &hot_press::COLUMNS[..],
+                            f64::INFINITY,
+                        ))
+                    })
                     .collect(),
                 "DEM",
             ),
         };
-        for (k, (p, csv, columns)) in refs.into_iter().enumerate() {
+        for (k, (p, csv, columns, until)) in refs.into_iter().enumerate() {
             let t = Table::read_csv(&csv, &["time_s", "temperature_k", "relative_density", "stage"], columns)?;
             let (ts, temps, rho) = (t.column("time_s").unwrap(), t.column("temperature_k").unwrap(), t.column("relative_density").unwrap());
-            let hold: Vec<usize> = (0..ts.len()).filter(|&i| cycle.row_stage(ts[i]) == 2).collect();
+            let hold: Vec<usize> = (0..ts.len()).filter(|&i| cycle.row_stage(ts[i]) == 2 && ts[i] <= until + 1e-9).collect();
             let (Some(&i0), Some(&i1)) = (hold.first(), hold.last()) else { continue };
+            if i1 == i0 {
+                let _ = writeln!(text, "  {:>5.1} MPa: the {who} run left the quasi-static state before the hold; not compared", p / 1e6);
+                continue;
+            }
             let (t0, t_hold, rho0, dur) = (ts[i0], temps[i0], rho[i0], ts[i1] - ts[i0]);
             let case = CaseFile {
                 material: MaterialSection {
@@ -138,11 +155,12 @@ impl Stage for Macro {
             let dev = hold.iter().map(|&i| (cont.at(ts[i] - t0) - rho[i]).abs()).fold(0.0, f64::max);
             let end = cont.at(dur);
             text.push_str(&format!(
-                "  {:>5.1} MPa: ρ {:.4} → continuum {:.4}, {who} {:.4}; largest |Δρ| over the hold {:.4}\n",
+                "  {:>5.1} MPa: ρ {:.4} → continuum {:.4}, {who} {:.4}; largest |Δρ| over {:.0} min of the hold {:.4}\n",
                 p / 1e6,
                 rho0,
                 end,
                 rho[i1],
+                dur / 60.0,
                 dev
             ));
             rows.push(MacroRow {

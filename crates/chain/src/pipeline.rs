@@ -292,15 +292,29 @@ impl Pipeline {
     }
 }
 
-/// `path` relative to `dir` when it lies inside it (what a table or report beside it cites), else
-/// as given.
+/// `path` relative to `dir` when it lies inside it or beside it (what a table or report beside it
+/// cites), else as given.
 pub(crate) fn beside(path: &Path, dir: &Path) -> String {
-    path.strip_prefix(dir).map(|p| p.display().to_string()).unwrap_or_else(|_| path.display().to_string())
+    // in `dir` or below it, else beside one of its two nearest ancestors (`../x`, `../../x`)
+    for (up, base) in dir.ancestors().take(3).enumerate().filter(|(_, b)| b.parent().is_some()) {
+        if let Ok(p) = path.strip_prefix(base) {
+            return format!("{}{}", "../".repeat(up), p.display());
+        }
+    }
+    path.display().to_string()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn paths_are_given_relative_to_a_directory_near_them() {
+        assert_eq!(beside(Path::new("/a/b/c.csv"), Path::new("/a/b")), "c.csv");
+        assert_eq!(beside(Path::new("/a/b/c.toml"), Path::new("/a/b/rve")), "../c.toml");
+        assert_eq!(beside(Path::new("/x/y.toml"), Path::new("/a/b/c/d")), "/x/y.toml");
+        assert_eq!(beside(Path::new("/x/y.toml"), Path::new("/a/b")), "/x/y.toml");
+    }
 
     #[test]
     fn a_run_directory_has_one_owner() {

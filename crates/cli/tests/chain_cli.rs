@@ -65,22 +65,35 @@ fn quick_chain_end_to_end_with_reuse() {
     }
     let sinter_csv = std::fs::read_to_string(d.join("r/03-sintering/sinter.csv")).unwrap();
     assert!(sinter_csv.lines().nth(1).unwrap().starts_with("heating,") && sinter_csv.contains("\nhold,"));
-    // Higher pressure densifies faster (the pressure study of the moduli stage).
-    let macro_rows = stages[5]["summary"]["pressures"].as_array().unwrap();
-    let finals: Vec<f64> = macro_rows.iter().map(|r| r["dem_final"].as_f64().unwrap()).collect();
+    // The moduli stage hands on the periodic cell's table (issue 16); its die runs densify faster
+    // at a higher pressure.
+    let moduli = &stages[4]["summary"];
+    assert_eq!(moduli["source"], "rve", "{}", moduli["source"]);
+    assert_eq!(moduli["table"], "rve/moduli-table-rve.csv");
+    assert!(d.join("r/05-moduli/rve/moduli-table-rve.csv").exists() && d.join("r/05-moduli/moduli-table.csv").exists());
+    let rve_runs = moduli["rve"]["runs"].as_array().unwrap();
+    let finals: Vec<f64> = rve_runs.iter().map(|r| r["density_end_of_hold"].as_f64().unwrap()).collect();
     assert!(finals.len() == 3 && finals[0] < finals[1] && finals[1] < finals[2], "{finals:?}");
-    // The continuum model with the table fitted to the 30 MPa run reproduces that run within 0.02.
-    assert!(macro_rows[2]["max_abs_difference"].as_f64().unwrap() < 0.02, "{}", macro_rows[2]);
-    // The part (issue 17): without friction the FEM is the material point, a uniform field, and
-    // it ends where the DEM specimen it was fitted to ends (the closure of the macro stage, here
-    // over the whole cycle); with die-wall friction the mean is lower, the densest element lies in
-    // the top half at the wall (under the moving punch) and the least dense in the bottom half at
-    // the wall, as in single-action hot pressing; the die conserves mass: ρ̄·H = ρ0·H0.
+    // The macro stage: the material point with that table against each die run of the cell over
+    // its hold, up to where the run stayed quasi-static: within issue 16's closure, 0.01
+    // (measured 0.0044, 0.0036, 0.0029).
+    let macro_rows = stages[5]["summary"]["pressures"].as_array().unwrap();
+    assert_eq!(macro_rows.len(), 3, "{macro_rows:?}");
+    for r in macro_rows {
+        assert!(r["max_abs_difference"].as_f64().unwrap() < 0.01, "{r}");
+    }
+    // The part (issue 17): without friction the FEM is the material point, a uniform field; it
+    // ends at the density of the die specimen's bulk (its inner cylinder, away from the looser
+    // layers at the cold walls), within issue 17's 0.03 (measured 0.8752 against 0.8912), not at
+    // the specimen's overall 0.74; with die-wall friction the mean is lower, the densest element
+    // lies in the top half at the wall (under the moving punch) and the least dense in the bottom
+    // half at the wall, as in single-action hot pressing; the die conserves mass: ρ̄·H = ρ0·H0.
     let part = &stages[6]["summary"];
     let (nf, fr) = (&part["frictionless"], &part["with_friction"]);
     let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap();
     assert!(f(nf, "max_relative_density") - f(nf, "min_relative_density") < 1e-3, "{nf}");
-    assert!((f(nf, "mean_relative_density") - f(part, "dem_final_relative_density")).abs() < 0.02, "{part}");
+    assert!((f(nf, "mean_relative_density") - f(part, "dem_final_relative_density_inner")).abs() < 0.03, "{part}");
+    assert_eq!(part["table_source"], "rve");
     assert!(f(fr, "mean_relative_density") < f(nf, "mean_relative_density") - 1e-3, "{part}");
     let h = f(fr, "height_m");
     let (dense, loose) = (&fr["densest"], &fr["least_dense"]);

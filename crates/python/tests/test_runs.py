@@ -283,7 +283,8 @@ def test_importing_needs_neither_pandas_nor_ase():
 
 def test_run_chain_on_a_tiny_case_is_reproducible_and_reused(tmp_path):
     """The whole chain (`sinter run`) on a dict case: the tiny specimen, no MD (the card's
-    values), one calibration specimen, moduli at 15 and 30 MPa (~20 s). The seven stages run in
+    values), one calibration specimen, the die specimen's moduli at 15 and 30 MPa (`source =
+    "die"`, the periodic cell's default is tested by the Rust chain test; ~20 s). The seven stages run in
     order and, run again with the same dict, are all reused (the dict's TOML is the same text);
     the provenance hashes the kept config.toml (sha256 checked with hashlib); the sintering
     stage's table is what dem_sinter gives on the config it records (bit for bit); the
@@ -308,7 +309,7 @@ def test_run_chain_on_a_tiny_case_is_reproducible_and_reused(tmp_path):
         "atomistic": {"study": "none"},
         "dem": {"sinter": "tiny-die.toml"},
         "calibration": {"specimens": 1, "tolerance_ln": 0.2},
-        "moduli": {"pressures_pa": [15e6, 30e6]},
+        "moduli": {"pressures_pa": [15e6, 30e6], "source": "die"},
     }
     r = ss.run_chain(case, out="chain")
     stages = r.summary["stages"]
