@@ -15,9 +15,15 @@
 //! c_n = 2 γ_d sqrt(m* k_n). The approach rate v is the kinematic closing speed of the centres:
 //! the radius growth of thermal expansion, α (r_i + r_j) dT/dt, is not part of it, so expansion
 //! alone makes no force. Tangential: F_t = −η_t π a² R*²/(2 D_eff) v_t in the slow limit, as a
-//! Maxwell element with the Mindlin spring k_t = 8 G* a in series (trapezoidal, unconditionally
-//! stable; at low T, where η_t ∝ 1/D_eff is huge, the neck is elastic in shear instead of an
-//! explicit dashpot no step could resolve). Once the neck reaches
+//! Maxwell element with the Mindlin spring k_t = 8 G* a in series, by backward Euler,
+//! F_t⁺ = (F_t/k_t − v_t Δt)/(1/k_t + Δt/η) (at low T, where η_t ∝ 1/D_eff is huge, the neck is
+//! elastic in shear instead of an explicit dashpot no step could resolve). Not the trapezoidal
+//! rule of the normal branch: that one is A-stable but not L-stable, its factor
+//! (1 − Δt/2τ)/(1 + Δt/2τ) on F_t is negative once Δt > 2τ (τ = η/k_t, short for small hot
+//! necks), and F_t then flips sign every step; the tangential dashpot, which acts on
+//! v_t + F_t/η, turned that ringing into net forces twice the mean contact force at a low kinetic
+//! energy (measured: the periodic cell's die runs at 15 and 30 MPa left the quasi-static state at
+//! ρ 0.78–0.90, docs/rve.md). Backward Euler's factor 1/(1 + Δt/τ) lies in (0, 1). Once the neck reaches
 //! a ≥ r sin(Ψ/2) it stops growing: F_s = 0 and the branch is elastic about u_s.
 //!
 //! When a cold contact turns into a sintering one, F_e starts from the Hertz force it carried and
@@ -218,15 +224,15 @@ impl ContactLaw for SinteringLaw {
         let eta_tan = p.eta_t * std::f64::consts::PI * a * a * g.r_eff * g.r_eff / (2.0 * d_eff);
         let k_t = 8.0 * self.cold.pair(g.mat_i, g.mat_j).g_star * a;
         let ft_old = s.cold.xi - s.cold.xi.dot(n) * n;
-        let ct = dt / (2.0 * eta_tan);
-        let ft = (ft_old * (1.0 / k_t - ct) - vt * dt) / (1.0 / k_t + ct);
+        let ct = dt / eta_tan;
+        let ft = (ft_old / k_t - vt * dt) / (1.0 / k_t + ct);
         if dt > 0.0 {
             s.cold.xi = ft;
         }
         // the dashpot acts on the spring's rate only, v_t minus the viscous sliding rate
-        // −(F_t + F_t,old)/(2η), as F_d on v − v_s: steady viscous sliding is not resisted
+        // −F_t/η, as F_d on v − v_s: steady viscous sliding is not resisted
         let f_td = if p.tangential_damping_ratio > 0.0 {
-            let v_el = vt + (ft + ft_old) / (2.0 * eta_tan);
+            let v_el = vt + ft / eta_tan;
             -2.0 * p.tangential_damping_ratio * (g.m_eff * k_t).sqrt() * v_el
         } else {
             DVec3::ZERO
