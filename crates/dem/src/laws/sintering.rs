@@ -217,7 +217,7 @@ impl ContactLaw for SinteringLaw {
         let c_n = 2.0 * p.damping_ratio * (g.m_eff * k_n).sqrt();
         let f_d = c_n * (v - v_s);
         // tangential: a Maxwell element too, spring k_t = 8 G* a (Mindlin) in series with the
-        // dashpot η_t π a² R*²/(2 D_eff), trapezoidal like the normal branch; F_t (the force on
+        // dashpot η_t π a² R*²/(2 D_eff), by backward Euler (the module doc says why); F_t (the force on
         // i, opposing the sliding) is kept in the state's `cold.xi` and turned into the current
         // tangent plane every step
         let vt = g.v_rel - v * n;
