@@ -156,3 +156,35 @@ fn bad_rve_settings_name_the_key() {
     let e = toml::from_str::<RveSection>("particels = 100").unwrap_err().to_string();
     assert!(e.contains("particels"), "{e}");
 }
+
+/// A pressed cell through the paper's cycle stays quasi-static to the end of the hold: the die
+/// path at 30 MPa, 300 spheres (the quick chain's cell; ~7 s), every row from T_start on with an
+/// unbalanced force ratio under issue 15's 0.01 and KE/elastic under 0.05, the axial stress at its
+/// target within 1 %. Before the tangential Maxwell element was integrated by backward Euler
+/// (docs/dem.md) this cell left that state at t = 4320 s (ρ 0.787): the unbalanced ratio jumped to
+/// 2.2 and stayed, with the servo error above 1.
+#[test]
+fn a_pressed_cell_stays_quasi_static_through_the_papers_hold() {
+    let d = tmp("quasi-static");
+    let die = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/dem/sinter-quick.toml");
+    let rve = RveSection { particles: 300, packing_friction: 0.3, ..RveSection::default() };
+    let s = RveSetup::load(&die, rve, &d.join("study.toml"), d.clone()).unwrap();
+    let packed = pack(&s, 1, &mut |_| {}).unwrap();
+    let spec = RveRunSpec { path: StressPath::Die, pressure_pa: 30e6, seed: 1 };
+    let sum = cycle(&s, packed.duplicate(s.source.law.clone()), spec, packed.density, &d.join(spec.name()), &mut |_| {}).unwrap();
+    let t = rows(&d.join(spec.name()).join("rve.csv"));
+    let col = |c: &str| t.column(c).unwrap();
+    let (temp, ub, ke, szz) = (col("temperature_k"), col("unbalanced_force_ratio"), col("kinetic_to_elastic_energy"), col("sigma_zz_pa"));
+    let t_start = s.source.law.params.t_start;
+    let hot: Vec<usize> = (0..temp.len()).filter(|&i| temp[i] >= t_start + 50.0).collect();
+    assert!(hot.len() > 100, "{} rows", hot.len());
+    for &i in &hot {
+        assert!(ub[i] < 0.01 && ke[i] < 0.05, "row {i} at {} K: unbalanced {}, KE/elastic {}", temp[i], ub[i], ke[i]);
+    }
+    let hold: Vec<usize> = hot.iter().copied().filter(|&i| temp[i] > 1672.0).collect();
+    for &i in &hold {
+        assert!((szz[i] / -30e6 - 1.0).abs() < 0.01, "row {i}: σ_zz {}", szz[i]);
+    }
+    assert!(sum.density_end_of_hold > sum.density_hold_start + 0.1, "{sum:?}");
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -363,3 +363,45 @@ fn the_frame_interval_does_not_change_the_run() {
     assert_eq!(rows("odd", "vtk_every_s = 13.1"), none);
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// The tangential Maxwell element of a sintering neck (spring k_t = 8 G* a, dashpot
+/// η = η_t π a² R*²/(2 D_eff)) under a constant sliding rate v_t relaxes as
+/// F_t(t) = −η v_t (1 − e^{−t/τ}), τ = η/k_t: monotonically, whatever the step. With Δt = 20 τ
+/// each step's force lies between the last one and −η v_t, and after 10 steps it is −η v_t to
+/// 1e-6. (The trapezoidal rule used before multiplies the distance to −η v_t by
+/// (1 − Δt/2τ)/(1 + Δt/2τ) = −0.82 per step here: the force flipped about its limit every step,
+/// and that ringing drove the periodic cells' pressed runs out of equilibrium, docs/dem.md.)
+#[test]
+fn a_neck_sliding_at_a_constant_rate_relaxes_to_its_viscous_force_without_ringing() {
+    use sinterscale_dem::laws::{ContactGeometry, ContactLaw, Partner, StepContext};
+    let law = law();
+    let r_eff = 0.5 * R;
+    let u = 0.05 * R;
+    let a = (4.0 * r_eff * u).sqrt();
+    let k_t = 8.0 * law.cold.pair(0, 0).g_star * a;
+    let eta = law.params.eta_t * std::f64::consts::PI * a * a * r_eff * r_eff / (2.0 * law.params.d_eff(T_K));
+    let tau = eta / k_t;
+    let v_t = 1e-9;
+    let g = ContactGeometry {
+        overlap: u,
+        normal: DVec3::Z,
+        v_rel: DVec3::new(v_t, 0.0, 0.0),
+        r_eff,
+        m_eff: 1.0,
+        r_i: R,
+        r_j: R,
+        mat_i: 0,
+        mat_j: 0,
+        partner: Partner::Particle,
+    };
+    let ctx = StepContext { dt: 20.0 * tau, time: 0.0, temperature: T_K, dtemperature_dt: 0.0 };
+    let mut s = Default::default();
+    let limit = -eta * v_t;
+    let mut last = 0.0f64;
+    for k in 0..10 {
+        let f = law.force(&g, &mut s, &ctx).tangential.x;
+        assert!(f <= last + 1e-18 * eta && f >= limit * (1.0 + 1e-12), "step {k}: {f} after {last}, limit {limit}");
+        last = f;
+    }
+    assert!((last / limit - 1.0).abs() < 1e-6, "{last} vs {limit}");
+}
