@@ -898,8 +898,14 @@ fn die_specimen_samples(out: &Path) -> Vec<DieSpecimenCurve> {
             let p = r["pressure_pa"].as_f64().unwrap_or(f64::NAN);
             let path =
                 if Path::new(csv).is_absolute() { PathBuf::from(csv) } else { dir.join(Path::new(csv).file_name().unwrap_or_default()) };
-            let Ok(t) = Table::read_csv(&path, &["relative_density", "eta_s_pa_s", "eta_v_pa_s"], &[]) else { continue };
-            let (r_, es, ev) = (t.column("relative_density").unwrap(), t.column("eta_s_pa_s").unwrap(), t.column("eta_v_pa_s").unwrap());
+            // the die study's sample columns (docs/continuum.md), any of them empty where a window
+            // gave no modulus
+            let Ok(head) = std::fs::read_to_string(&path) else { continue };
+            let cols: Vec<&str> = head.lines().next().unwrap_or("").split(',').collect();
+            let Ok(t) = Table::read_csv(&path, &["relative_density"], &cols) else { continue };
+            let (Some(r_), Some(es), Some(ev)) = (t.column("relative_density"), t.column("eta_s_pa_s"), t.column("eta_v_pa_s")) else {
+                continue;
+            };
             v.push((format!("{:.0} MPa", p / 1e6), (0..r_.len()).map(|k| (r_[k], es[k] / eref, ev[k] / eref)).collect()));
         }
         break;

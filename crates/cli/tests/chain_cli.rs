@@ -71,28 +71,39 @@ fn quick_chain_end_to_end_with_reuse() {
     assert_eq!(moduli["source"], "rve", "{}", moduli["source"]);
     assert_eq!(moduli["table"], "rve/moduli-table-rve.csv");
     assert!(d.join("r/05-moduli/rve/moduli-table-rve.csv").exists() && d.join("r/05-moduli/moduli-table.csv").exists());
+    // the cell's moduli plotted beside the die specimen's (issue 16's comparison figure)
+    let svg = std::fs::read_to_string(d.join("r/05-moduli/rve/eta_v-rve.svg")).unwrap();
+    assert!(svg.contains("die specimen 30 MPa") && svg.contains("RVE die-30MPa-s1") && svg.contains("Skorokhod"), "eta_v-rve.svg");
     let rve_runs = moduli["rve"]["runs"].as_array().unwrap();
     let finals: Vec<f64> = rve_runs.iter().map(|r| r["density_end_of_hold"].as_f64().unwrap()).collect();
     assert!(finals.len() == 3 && finals[0] < finals[1] && finals[1] < finals[2], "{finals:?}");
-    // The macro stage: the material point with that table against each die run of the cell over
-    // its hold, up to where the run stayed quasi-static: within issue 16's closure, 0.01
-    // (measured 0.0044, 0.0036, 0.0029).
+    // The cell's own closure (issue 16): the material point with the interpolated table from each
+    // die run's state at its first window, within 0.01 of the run (measured ≤ 0.0018).
+    for c in moduli["rve"]["closure"].as_array().unwrap() {
+        assert!(c["max_abs_difference"].as_f64().unwrap() < 0.01, "{c}");
+    }
+    // The macro stage: the material point with the table's fitted form against each die run of
+    // the cell over its hold, up to where the run stayed quasi-static, within 0.02 (the fit's
+    // residuals; measured 0.0066, 0.0094, 0.0062).
     let macro_rows = stages[5]["summary"]["pressures"].as_array().unwrap();
     assert_eq!(macro_rows.len(), 3, "{macro_rows:?}");
     for r in macro_rows {
-        assert!(r["max_abs_difference"].as_f64().unwrap() < 0.01, "{r}");
+        assert!(r["max_abs_difference"].as_f64().unwrap() < 0.02, "{r}");
     }
-    // The part (issue 17): without friction the FEM is the material point, a uniform field; it
-    // ends at the density of the die specimen's bulk (its inner cylinder, away from the looser
-    // layers at the cold walls), within issue 17's 0.03 (measured 0.8752 against 0.8912), not at
-    // the specimen's overall 0.74; with die-wall friction the mean is lower, the densest element
-    // lies in the top half at the wall (under the moving punch) and the least dense in the bottom
-    // half at the wall, as in single-action hot pressing; the die conserves mass: ρ̄·H = ρ0·H0.
+    // The part (issue 17): without friction the FEM is the material point, a uniform field; from
+    // the specimen's green density it ends where the cell's die run at the same pressure ends,
+    // within 0.02 (measured 0.9194 against 0.9262: a looser start catches up, the densification
+    // rate falls steeply with ρ), and well above the die specimen's overall 0.74, which includes
+    // its looser layers at the cold walls (its inner cylinder: 0.891); with die-wall friction the
+    // mean is lower, the densest element lies in the top half at the wall (under the moving
+    // punch) and the least dense in the bottom half at the wall, as in single-action hot
+    // pressing; the die conserves mass: ρ̄·H = ρ0·H0.
     let part = &stages[6]["summary"];
     let (nf, fr) = (&part["frictionless"], &part["with_friction"]);
     let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap();
     assert!(f(nf, "max_relative_density") - f(nf, "min_relative_density") < 1e-3, "{nf}");
-    assert!((f(nf, "mean_relative_density") - f(part, "dem_final_relative_density_inner")).abs() < 0.03, "{part}");
+    assert!((f(nf, "mean_relative_density") - f(part, "rve_final_relative_density")).abs() < 0.02, "{part}");
+    assert!(f(nf, "mean_relative_density") > f(part, "dem_final_relative_density") + 0.1, "{part}");
     assert_eq!(part["table_source"], "rve");
     assert!(f(fr, "mean_relative_density") < f(nf, "mean_relative_density") - 1e-3, "{part}");
     let h = f(fr, "height_m");
