@@ -408,6 +408,16 @@ pub enum TableSource {
     Die,
 }
 
+impl TableSource {
+    /// The name the case file and the summaries use.
+    pub fn name(self) -> &'static str {
+        match self {
+            TableSource::Rve => "rve",
+            TableSource::Die => "die",
+        }
+    }
+}
+
 /// The whole study into `out`: runs that are not there yet (or all, without reuse) are made
 /// first. `say` gets progress lines.
 pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn(&str) + Sync)) -> Result<RveModuliStudy> {

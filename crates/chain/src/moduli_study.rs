@@ -423,6 +423,15 @@ mod tests {
     use sinterscale_core::arrhenius::Arrhenius;
     use sinterscale_dem::laws::SinterMaterial;
 
+    /// The moduli source's name is what the case file and the summaries spell (serde's).
+    #[test]
+    fn table_source_names_are_the_case_files() {
+        use crate::moduli_rve::TableSource;
+        for s in [TableSource::Rve, TableSource::Die] {
+            assert_eq!(serde_json::to_value(s).unwrap(), s.name());
+        }
+    }
+
     /// Every shipped study file loads, with its die config (and its `[rve]` section) checked as
     /// `sinter moduli` checks them before it runs.
     #[test]

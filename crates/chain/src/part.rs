@@ -117,10 +117,7 @@ impl Stage for Part {
             .and_then(|t| serde_json::from_str::<Value>(&t).ok())
             .and_then(|j| j["relative_density_inner_end_of_hold"].as_f64())
             .filter(|x| x.is_finite());
-        let source = match moduli.source {
-            crate::moduli_rve::TableSource::Rve => "rve",
-            crate::moduli_rve::TableSource::Die => "die",
-        };
+        let source = moduli.source.name();
         let rve_final = moduli.rve.as_ref().and_then(|r| {
             r.runs.iter().find(|x| x.pressure_pa == p && x.seed == r.seeds[0]).map(|x| (x.density_start, x.density_end_of_hold))
         });
