@@ -145,6 +145,11 @@ fn quick_chain_end_to_end_with_reuse() {
     // and ends the stage with the uninterrupted chain's results: every CSV byte for byte, the
     // summary but wall times and paths. (The stages after it are a fresh run of theirs, whose
     // sameness the reuse above shows; `--only atomistic` keeps this test to the MD stage.)
+    // Without the EAM potential the atomistic stage runs no MD (it says so and uses the card's
+    // values), so there is no checkpoint to be killed after: skipped with one line.
+    if sinterscale_core::test_support::shared_file(sinterscale_core::test_support::NIAL_POTENTIAL).is_none() {
+        return;
+    }
     let k = tempfile::tempdir().unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_sinter"))
         .args(["run", "--quick", "--out", "r", "--only", "atomistic", "--json"])
