@@ -394,7 +394,7 @@ fn a_neck_sliding_at_a_constant_rate_relaxes_to_its_viscous_force_without_ringin
         mat_j: 0,
         partner: Partner::Particle,
     };
-    let ctx = StepContext { dt: 20.0 * tau, time: 0.0, temperature: T_K, dtemperature_dt: 0.0 };
+    let ctx = StepContext { dt: 20.0 * tau, time: 0.0, temperature: T_K, dtemperature_dt: 0.0, law_constant: StepContext::NO_CONSTANT };
     let mut s = Default::default();
     let limit = -eta * v_t;
     let mut last = 0.0f64;

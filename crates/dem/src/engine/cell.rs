@@ -119,10 +119,15 @@ impl PeriodicCell {
     }
 }
 
-/// d − L round(d/L), componentwise.
+/// d − L round(d/L), componentwise, rounding half to even by adding and taking away 1.5·2^52:
+/// exact for |d/L| < 2^51, and two additions where `f64::round` is a call into libm without
+/// SSE4.1 (6 % of a periodic sintering step, perf). Only exact halves round differently from
+/// `round` (away from zero), and for them both images are equally near.
 #[inline(always)]
 pub fn minimum_image(d: DVec3, l: DVec3, inv_l: DVec3) -> DVec3 {
-    DVec3::new(d.x - l.x * (d.x * inv_l.x).round(), d.y - l.y * (d.y * inv_l.y).round(), d.z - l.z * (d.z * inv_l.z).round())
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    let round = |x: f64| (x + SHIFT) - SHIFT;
+    DVec3::new(d.x - l.x * round(d.x * inv_l.x), d.y - l.y * round(d.y * inv_l.y), d.z - l.z * round(d.z * inv_l.z))
 }
 
 /// x wrapped into [0, L), componentwise.

@@ -325,7 +325,7 @@ mod tests {
         let mut law =
             HertzMindlin::new(&[m, m], &[vec![0.3, 0.2], vec![0.2, 0.1]], &[vec![0.5, 0.6], vec![0.6, 0.7]], DampingModel::Liggghts);
         let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(9);
-        let ctx = StepContext { dt: 5e-10, time: 0.0, temperature: 293.0, dtemperature_dt: 0.0 };
+        let ctx = StepContext { dt: 5e-10, time: 0.0, temperature: 293.0, dtemperature_dt: 0.0, law_constant: StepContext::NO_CONSTANT };
         let n = 64;
         let r = |rng: &mut rand_xoshiro::Xoshiro256PlusPlus, s: f64| {
             DVec3::new(rng.gen::<f64>() - 0.5, rng.gen::<f64>() - 0.5, rng.gen::<f64>() - 0.5) * s

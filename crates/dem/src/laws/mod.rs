@@ -32,6 +32,22 @@ pub struct StepContext {
     pub temperature: f64,
     /// Its rate, K/s.
     pub dtemperature_dt: f64,
+    /// (T, c): the law's [`ContactLaw::temperature_constant`] c taken at T by the engine once a
+    /// step, so that a law does not take an Arrhenius exponential per contact (the sintering law's
+    /// D_eff(T): 9 % of a periodic sintering step, perf). A law uses c only while T equals
+    /// `temperature` and computes its own otherwise, so a context changed by hand stays right;
+    /// [`StepContext::NO_CONSTANT`] leaves it to the law.
+    pub law_constant: (f64, f64),
+}
+
+impl StepContext {
+    pub const NO_CONSTANT: (f64, f64) = (f64::NAN, f64::NAN);
+
+    /// The law's constant if it was taken at this step's temperature.
+    #[inline(always)]
+    pub fn law_constant(&self) -> Option<f64> {
+        (self.law_constant.0 == self.temperature).then_some(self.law_constant.1)
+    }
 }
 
 /// The three analytic walls; the index is the slot of a particle's wall history.
@@ -116,6 +132,11 @@ pub trait ContactLaw: Send + Sync {
     /// Pairs interact while −overlap < max_gap (0: only touching pairs).
     fn max_gap(&self) -> f64 {
         0.0
+    }
+    /// A number that depends on the temperature alone and that `force` needs for every contact
+    /// (see [`StepContext::law_constant`]); NaN: none.
+    fn temperature_constant(&self, _temperature: f64) -> f64 {
+        f64::NAN
     }
     /// The force on i; updates the contact's state for this step.
     fn force(&self, g: &ContactGeometry, state: &mut Self::State, ctx: &StepContext) -> ContactForce;

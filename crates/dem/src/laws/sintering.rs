@@ -148,11 +148,34 @@ impl ContactState for SinterState {
 pub struct SinteringLaw {
     pub cold: HertzMindlin,
     pub params: SinterParams,
+    /// sin(Ψ/2), cos(Ψ/2) of `params.material.dihedral_angle`, taken once: the driving force and
+    /// the neck limit used to take two sines and a cosine per contact per step, ~15 % of a
+    /// sintering step (perf, 1000-sphere periodic cell). The material is not changed after `new`.
+    half_dihedral: (f64, f64),
 }
 
 impl SinteringLaw {
     pub fn new(cold: HertzMindlin, params: SinterParams) -> Self {
-        SinteringLaw { cold, params }
+        let h = 0.5 * params.material.dihedral_angle;
+        SinteringLaw { cold, params, half_dihedral: (h.sin(), h.cos()) }
+    }
+
+    /// [`SinterParams::neck_limit`] with the cached sine (the same number).
+    #[inline(always)]
+    fn neck_limit(&self, r: f64) -> f64 {
+        debug_assert_eq!(
+            (0.5 * self.params.material.dihedral_angle).sin(),
+            self.half_dihedral.0,
+            "the material changed after SinteringLaw::new"
+        );
+        r * self.half_dihedral.0
+    }
+
+    /// [`SinterParams::driving_force`] with the cached sine and cosine (the same number).
+    #[inline(always)]
+    fn driving_force(&self, r: f64, a: f64) -> f64 {
+        let (sin, cos) = self.half_dihedral;
+        std::f64::consts::PI * self.params.material.surface_energy * (4.0 * r * (1.0 - cos) + a * sin)
     }
 
     /// Turns a cold contact into a sintering one without a force jump.
@@ -175,10 +198,10 @@ impl SinteringLaw {
         let p = &self.params;
         let r = 2.0 * g.r_eff;
         let a = (4.0 * g.r_eff * g.overlap.max(0.0)).sqrt().max(p.a_min_fraction * r);
-        if a >= p.neck_limit(r) {
+        if a >= self.neck_limit(r) {
             0.0
         } else {
-            p.driving_force(r, a)
+            self.driving_force(r, a)
         }
     }
 }
@@ -186,7 +209,7 @@ impl SinteringLaw {
 impl ContactLaw for SinteringLaw {
     type State = SinterState;
 
-    #[inline]
+    #[inline(always)]
     fn force(&self, g: &ContactGeometry, s: &mut SinterState, ctx: &StepContext) -> ContactForce {
         if s.sintering == 0.0 {
             if ctx.temperature < self.params.t_start || g.overlap <= 0.0 || matches!(g.partner, Partner::Wall(_)) {
@@ -200,44 +223,54 @@ impl ContactLaw for SinteringLaw {
         let u = g.overlap;
         let r = 2.0 * g.r_eff;
         let a = (4.0 * g.r_eff * u.max(0.0)).sqrt().max(p.a_min_fraction * r);
-        let grown = a >= p.neck_limit(r);
-        let d_eff = p.d_eff(ctx.temperature);
-        let eta_n = if grown { f64::INFINITY } else { std::f64::consts::PI * a.powi(4) / (8.0 * d_eff) };
+        let grown = a >= self.neck_limit(r);
+        let d_eff = ctx.law_constant().unwrap_or_else(|| p.d_eff(ctx.temperature));
+        // Written with reciprocals: 6 divisions where the direct form took 17 (they were
+        // most of a sintering step's contact time, perf): the mobility 1/(2η_n), η_n = π a⁴/(8 D_eff)
+        // (0 for a grown neck: η_n = ∞), and 1/k_n.
+        let mobility = if grown { 0.0 } else { 4.0 * d_eff / (std::f64::consts::PI * a.powi(4)) };
         let u_el = (u - s.u_s).max(1e-4 * g.r_eff);
         let k_n = 2.0 * e_star * (g.r_eff * u_el).sqrt();
+        let inv_k_n = 1.0 / k_n;
         let v = g.v_normal();
         let dt = ctx.dt;
-        let c = dt / (2.0 * eta_n);
-        let f_e = (s.f_e * (1.0 / k_n - c) + v * dt) / (1.0 / k_n + c);
-        let v_s = (f_e + s.f_e) / (2.0 * eta_n);
+        // the Maxwell element by the trapezoidal rule: F_e⁺ = (F_e (1/k_n − c) + v Δt)/(1/k_n + c),
+        // c = Δt/(2η_n), and the viscous rate v_s = (F_e⁺ + F_e)/(2η_n)
+        let c = dt * mobility;
+        let f_e = (s.f_e * (inv_k_n - c) + v * dt) / (inv_k_n + c);
+        let v_s = (f_e + s.f_e) * mobility;
         s.u_s += v_s * dt;
         s.f_e = f_e;
         s.neck = a;
-        let f_s = if grown { 0.0 } else { p.driving_force(r, a) };
+        let f_s = if grown { 0.0 } else { self.driving_force(r, a) };
         let c_n = 2.0 * p.damping_ratio * (g.m_eff * k_n).sqrt();
         let f_d = c_n * (v - v_s);
         // tangential: a Maxwell element too, spring k_t = 8 G* a (Mindlin) in series with the
-        // dashpot η_t π a² R*²/(2 D_eff), by backward Euler (the module doc says why); F_t (the force on
-        // i, opposing the sliding) is kept in the state's `cold.xi` and turned into the current
-        // tangent plane every step
+        // dashpot η_tan = η_t π a² R*²/(2 D_eff), by backward Euler (the module doc says why):
+        // F_t⁺ = (F_t/k_t − v_t Δt)/(1/k_t + Δt/η_tan). F_t (the force on i, opposing the sliding)
+        // is kept in the state's `cold.xi` and turned into the current tangent plane every step.
         let vt = g.v_rel - v * n;
-        let eta_tan = p.eta_t * std::f64::consts::PI * a * a * g.r_eff * g.r_eff / (2.0 * d_eff);
-        let k_t = 8.0 * self.cold.pair(g.mat_i, g.mat_j).g_star * a;
+        let fluidity_t = 2.0 * d_eff / (p.eta_t * std::f64::consts::PI * a * a * g.r_eff * g.r_eff);
+        let inv_k_t = 1.0 / (8.0 * self.cold.pair(g.mat_i, g.mat_j).g_star * a);
         let ft_old = s.cold.xi - s.cold.xi.dot(n) * n;
-        let ct = dt / eta_tan;
-        let ft = (ft_old / k_t - vt * dt) / (1.0 / k_t + ct);
+        let ft = (ft_old * inv_k_t - vt * dt) * (1.0 / (inv_k_t + dt * fluidity_t));
         if dt > 0.0 {
             s.cold.xi = ft;
         }
         // the dashpot acts on the spring's rate only, v_t minus the viscous sliding rate
-        // −F_t/η, as F_d on v − v_s: steady viscous sliding is not resisted
+        // −F_t/η_tan, as F_d on v − v_s: steady viscous sliding is not resisted
         let f_td = if p.tangential_damping_ratio > 0.0 {
-            let v_el = vt + ft / eta_tan;
-            -2.0 * p.tangential_damping_ratio * (g.m_eff * k_t).sqrt() * v_el
+            let v_el = vt + ft * fluidity_t;
+            -2.0 * p.tangential_damping_ratio * (g.m_eff / inv_k_t).sqrt() * v_el
         } else {
             DVec3::ZERO
         };
         ContactForce { normal: f_e - f_s + f_d, tangential: ft + f_td }
+    }
+
+    /// D_eff(T).
+    fn temperature_constant(&self, temperature: f64) -> f64 {
+        self.params.d_eff(temperature)
     }
 
     fn elastic_energy(&self, g: &ContactGeometry, s: &SinterState) -> f64 {
@@ -373,7 +406,7 @@ mod tests {
             let u0 = 0.02 * r;
             let times: Vec<f64> = [0.1, 0.3, 1.0, 3.0, 10.0].into_iter().collect();
             let ode = neck_growth_ode(&p, r / 2.0, t_k, f_ext, u0, &times, 1e-4);
-            let ctx = StepContext { dt: 2e-5, time: 0.0, temperature: t_k, dtemperature_dt: 0.0 };
+            let ctx = StepContext { dt: 2e-5, time: 0.0, temperature: t_k, dtemperature_dt: 0.0, law_constant: StepContext::NO_CONSTANT };
             let mut s = SinterState::default();
             let (mut u, mut v) = (u0, 0.0f64);
             let mut g = ContactGeometry {
@@ -431,7 +464,7 @@ mod tests {
         let m_eff = 0.5 * m * 1e8;
         let f_ext = 2e-3;
         let u0 = 0.02 * r;
-        let ctx = StepContext { dt: 2e-5, time: 0.0, temperature: t_k, dtemperature_dt: 0.0 };
+        let ctx = StepContext { dt: 2e-5, time: 0.0, temperature: t_k, dtemperature_dt: 0.0, law_constant: StepContext::NO_CONSTANT };
         let mut g = ContactGeometry {
             overlap: u0,
             normal: DVec3::X,
@@ -495,7 +528,7 @@ mod tests {
         };
         // Heating at 1000 K/s with the centres at rest: the Maxwell branch sees no approach.
         let mut s = SinterState { sintering: 1.0, ..Default::default() };
-        let ctx = StepContext { dt: 1e-3, time: 0.0, temperature: 1673.0, dtemperature_dt: 1000.0 };
+        let ctx = StepContext { dt: 1e-3, time: 0.0, temperature: 1673.0, dtemperature_dt: 1000.0, law_constant: StepContext::NO_CONSTANT };
         let mut ctx2 = ctx;
         for _ in 0..100 {
             law.force(&g, &mut s, &ctx2);

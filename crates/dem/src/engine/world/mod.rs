@@ -187,6 +187,7 @@ impl<L: ContactLaw> World<L> {
             time: self.time,
             temperature: self.temperature,
             dtemperature_dt: self.dtemperature_dt,
+            law_constant: (self.temperature, self.law.temperature_constant(self.temperature)),
         }
     }
 
