@@ -19,7 +19,7 @@
 
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
-use sinterscale_continuum::dem_series::{collapse_on_neck, spread_of_curves, NeckCollapse};
+use sinterscale_continuum::dem_series::{collapse_on_neck, geometric_mean_curve, spread_of_curves, NeckCollapse};
 use sinterscale_continuum::moduli::{ModuliSource, Skorokhod, TemperatureScaling};
 use sinterscale_continuum::rve_series::{moduli_along_rve_run, rates_at_reference, sintering_stress_from_free, RveSample, RveSeries};
 use sinterscale_continuum::{
@@ -94,6 +94,25 @@ pub struct PathCollapse {
     pub eta_s_spread_median: Option<f64>,
     pub eta_s_spread_max: Option<f64>,
     pub on_neck: Option<NeckCollapse>,
+    /// With several seeds per pressure: the same spread measure across pressures of the seeds'
+    /// geometric-mean curves, and the scatter of the seeds at one pressure beside it (the floor
+    /// a pressure effect has to be told from). None with one seed.
+    pub seed_mean: Option<SeedMeanCollapse>,
+}
+
+/// The collapse across pressures of seed-averaged moduli (see [`PathCollapse::seed_mean`]).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SeedMeanCollapse {
+    pub seeds: usize,
+    pub density_range: (f64, f64),
+    pub eta_v_spread_median: f64,
+    pub eta_v_spread_max: f64,
+    pub eta_s_spread_median: Option<f64>,
+    pub eta_s_spread_max: Option<f64>,
+    /// Median spread (max − min)/geometric mean across the seeds at one pressure, at equal
+    /// density; the largest over the pressures.
+    pub eta_v_seed_scatter_median: f64,
+    pub eta_s_seed_scatter_median: Option<f64>,
 }
 
 /// η_v (and η_s) of one path over another's at equal density, at one pressure.
@@ -153,6 +172,10 @@ pub struct RveModuliStudy {
     pub die_eta_s_spread_median: Option<f64>,
     pub die_eta_v_spread_on_neck_median: Option<f64>,
     pub die_eta_s_spread_on_neck_median: Option<f64>,
+    /// The die path's spreads of the seed-averaged curves, and the seeds' own scatter.
+    pub die_eta_v_spread_seed_mean_median: Option<f64>,
+    pub die_eta_s_spread_seed_mean_median: Option<f64>,
+    pub die_eta_v_seed_scatter_median: Option<f64>,
     pub path_ratios: Vec<PathRatio>,
     pub sintering_stress: Vec<SinteringStressCheck>,
     pub closure: Vec<ClosureRow>,
@@ -348,6 +371,49 @@ fn run_missing(
     Ok(packings)
 }
 
+/// The collapse across pressures of the seeds' geometric-mean curves, and the seeds' scatter at
+/// one pressure (the largest over the pressures); None unless every pressure has two seeds or more.
+/// Curves y(ρ), one per run.
+type Curves = Vec<(Vec<f64>, Vec<f64>)>;
+
+fn seed_mean_collapse(runs: &[(f64, &[RveSample])], pressures: &[f64], shear: bool) -> Option<SeedMeanCollapse> {
+    const POINTS: usize = 10;
+    let at = |p: f64, y: fn(&RveSample) -> Option<f64>| -> Curves {
+        runs.iter().filter(|r| r.0 == p).filter_map(|r| curve_of(r.1, y)).collect()
+    };
+    let per_pressure = |y: fn(&RveSample) -> Option<f64>| -> Option<(Curves, f64, usize)> {
+        let mut means = Vec::new();
+        let (mut scatter, mut seeds) = (0.0f64, usize::MAX);
+        for &p in pressures {
+            let replicas = at(p, y);
+            if replicas.len() < 2 {
+                return None;
+            }
+            seeds = seeds.min(replicas.len());
+            scatter = scatter.max(spread_of_curves(&replicas, POINTS)?.1);
+            means.push(geometric_mean_curve(&replicas, 2 * POINTS)?);
+        }
+        Some((means, scatter, seeds))
+    };
+    let (v_means, v_scatter, seeds) = per_pressure(|s| s.eta_v_pa_s)?;
+    let ((lo, hi), v_med, v_max) = spread_of_curves(&v_means, POINTS)?;
+    let s_part = if shear {
+        per_pressure(|s| s.eta_s_pa_s).and_then(|(m, sc, _)| spread_of_curves(&m, POINTS).map(|x| (x.1, x.2, sc)))
+    } else {
+        None
+    };
+    Some(SeedMeanCollapse {
+        seeds,
+        density_range: (lo, hi),
+        eta_v_spread_median: v_med,
+        eta_v_spread_max: v_max,
+        eta_s_spread_median: s_part.map(|x| x.0),
+        eta_s_spread_max: s_part.map(|x| x.1),
+        eta_v_seed_scatter_median: v_scatter,
+        eta_s_seed_scatter_median: s_part.map(|x| x.2),
+    })
+}
+
 fn curve_of(samples: &[RveSample], y: impl Fn(&RveSample) -> Option<f64>) -> Option<(Vec<f64>, Vec<f64>)> {
     let mut v: Vec<(f64, f64)> =
         samples.iter().filter_map(|s| y(s).filter(|v| *v > 0.0 && v.is_finite()).map(|v| (s.relative_density, v))).collect();
@@ -520,6 +586,8 @@ pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn
         } else {
             collapse_on_neck(&rs.iter().map(|r| r.1.iter().map(|s| s.as_run_sample()).collect()).collect::<Vec<_>>(), 10)
         };
+        let runs: Vec<(f64, &[RveSample])> = rs.iter().map(|r| (r.0.pressure_pa, r.1.as_slice())).collect();
+        let seed_mean = seed_mean_collapse(&runs, &s.rve.pressures_pa, path != StressPath::Hydrostatic);
         collapse.push(PathCollapse {
             path,
             density_range: v.map(|x| x.0),
@@ -528,6 +596,7 @@ pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn
             eta_s_spread_median: sh.map(|x| x.1),
             eta_s_spread_max: sh.map(|x| x.2),
             on_neck,
+            seed_mean,
         });
     }
     let die_c = collapse.iter().find(|c| c.path == StressPath::Die);
@@ -735,6 +804,20 @@ pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn
                 pct(Some(n.eta_s_spread_median))
             ));
         }
+        if let Some(m) = &c.seed_mean {
+            text.push_str(&format!(
+                "; the {} seeds' mean curves over ρ {:.4}..{:.4}: η_v {} (max {}), η_s {} (max {}), against a scatter of the seeds at one pressure of η_v {}, η_s {}",
+                m.seeds,
+                m.density_range.0,
+                m.density_range.1,
+                pct(Some(m.eta_v_spread_median)),
+                pct(Some(m.eta_v_spread_max)),
+                pct(m.eta_s_spread_median),
+                pct(m.eta_s_spread_max),
+                pct(Some(m.eta_v_seed_scatter_median)),
+                pct(m.eta_s_seed_scatter_median)
+            ));
+        }
         text.push('\n');
     }
     for r in &path_ratios {
@@ -801,6 +884,9 @@ pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn
         die_eta_s_spread_median: die_c.and_then(|c| c.eta_s_spread_median),
         die_eta_v_spread_on_neck_median: die_c.and_then(|c| c.on_neck.as_ref().map(|n| n.eta_v_spread_median)),
         die_eta_s_spread_on_neck_median: die_c.and_then(|c| c.on_neck.as_ref().map(|n| n.eta_s_spread_median)),
+        die_eta_v_spread_seed_mean_median: die_c.and_then(|c| c.seed_mean.as_ref().map(|m| m.eta_v_spread_median)),
+        die_eta_s_spread_seed_mean_median: die_c.and_then(|c| c.seed_mean.as_ref().and_then(|m| m.eta_s_spread_median)),
+        die_eta_v_seed_scatter_median: die_c.and_then(|c| c.seed_mean.as_ref().map(|m| m.eta_v_seed_scatter_median)),
         collapse,
         path_ratios,
         sintering_stress,
@@ -921,4 +1007,51 @@ fn die_specimen_samples(out: &Path) -> Vec<DieSpecimenCurve> {
         break;
     }
     v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Samples of one run with η_v = k eᵖ and η_s = k eᵖ/2 at ρ 0.70..0.80.
+    fn run(k: f64) -> Vec<RveSample> {
+        (0..=10)
+            .map(|i| {
+                let rho = 0.70 + 0.01 * i as f64;
+                RveSample {
+                    time_s: i as f64,
+                    temperature_k: 1673.0,
+                    relative_density: rho,
+                    neck_radius_over_r: 0.4,
+                    sigma_pa: [0.0; 3],
+                    sigma_sint_pa: 1e6,
+                    viscous_rate_per_s: [0.0; 3],
+                    eta_s_pa_s: Some(0.5 * k * rho.exp()),
+                    eta_v_pa_s: Some(k * rho.exp()),
+                    stress_change: 0.0,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_seed_mean_collapse_separates_the_pressure_effect_from_the_seeds_scatter() {
+        // seeds scale the moduli by 0.95 and 1.05 at every pressure, 30 MPa by 1.1 over 5 MPa:
+        // the seeds' mean curves differ by 0.1/√1.1, the seeds by 0.1/√(0.95·1.05)
+        let rs: Vec<(f64, Vec<RveSample>)> =
+            [(5e6, 0.95), (5e6, 1.05), (30e6, 0.95 * 1.1), (30e6, 1.05 * 1.1)].iter().map(|&(p, k)| (p, run(k))).collect();
+        let runs: Vec<(f64, &[RveSample])> = rs.iter().map(|r| (r.0, r.1.as_slice())).collect();
+        let m = seed_mean_collapse(&runs, &[5e6, 30e6], true).unwrap();
+        let pressure = 0.1 / 1.1f64.sqrt();
+        let seeds = 0.1 / (0.95f64 * 1.05).sqrt();
+        assert_eq!(m.seeds, 2);
+        assert!((m.eta_v_spread_median - pressure).abs() < 1e-9, "{m:?}");
+        assert!((m.eta_s_spread_max.unwrap() - pressure).abs() < 1e-9, "{m:?}");
+        assert!((m.eta_v_seed_scatter_median - seeds).abs() < 1e-9, "{m:?}");
+        assert!((m.density_range.0 - 0.70).abs() < 1e-12 && (m.density_range.1 - 0.80).abs() < 1e-12);
+        // one seed at a pressure: nothing to average, no seed-mean collapse
+        assert!(seed_mean_collapse(&runs[..3], &[5e6, 30e6], true).is_none());
+        // isotropic paths give no η_s
+        assert!(seed_mean_collapse(&runs, &[5e6, 30e6], false).unwrap().eta_s_spread_median.is_none());
+    }
 }

@@ -192,6 +192,28 @@ pub fn spread_of_curves(curves: &[(Vec<f64>, Vec<f64>)], points: usize) -> Optio
     spread_over_common_range(curves, points)
 }
 
+/// The geometric-mean curve of replicas of one run (seeds at one pressure): ln y averaged at
+/// `points` abscissae across their common range (each replica interpolated monotonically in
+/// ln y); a single replica is returned as it is; None when the ranges do not overlap. Averaging
+/// the seeds before comparing pressures keeps the seed-to-seed scatter of small cells out of a
+/// collapse measure that asks whether the *pressure* changes the moduli at equal state.
+pub fn geometric_mean_curve(replicas: &[(Vec<f64>, Vec<f64>)], points: usize) -> Option<(Vec<f64>, Vec<f64>)> {
+    if replicas.is_empty() || replicas.iter().any(|c| c.0.len() < 2 || c.0.len() != c.1.len()) || points < 2 {
+        return None;
+    }
+    if replicas.len() == 1 {
+        return Some(replicas[0].clone());
+    }
+    let (lo, hi) = common_range(replicas);
+    if hi <= lo {
+        return None;
+    }
+    let interp: Vec<Pchip> = replicas.iter().map(|(xs, ys)| Pchip::new(xs.clone(), ys.iter().map(|v| v.ln()).collect())).collect();
+    let xs: Vec<f64> = (0..points).map(|k| lo + (hi - lo) * k as f64 / (points - 1) as f64).collect();
+    let ys = xs.iter().map(|&x| (interp.iter().map(|p| p.eval(x)).sum::<f64>() / interp.len() as f64).exp()).collect();
+    Some((xs, ys))
+}
+
 /// The curve y(x) of samples, sorted by x with one sample per distinct x (the first).
 fn curve<T>(samples: &[&T], x: impl Fn(&T) -> f64, y: impl Fn(&T) -> f64) -> (Vec<f64>, Vec<f64>) {
     let mut v: Vec<&T> = samples.to_vec();
@@ -288,6 +310,24 @@ pub fn sorted_unique(mut v: Vec<ModuliSample>) -> Vec<ModuliSample> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_geometric_mean_of_replicas_is_the_mean_of_their_logarithms_on_the_common_range() {
+        // y = 2 eˣ and y = 8 eˣ (ln y linear, which the monotone cubic reproduces exactly), sampled
+        // on different ranges; the mean curve is 4 eˣ on the common range [0.6, 0.9]
+        let xa: Vec<f64> = (0..=8).map(|k| 0.5 + 0.05 * k as f64).collect();
+        let xb: Vec<f64> = (0..=6).map(|k| 0.6 + 0.05 * k as f64).collect();
+        let a = (xa.clone(), xa.iter().map(|x| 2.0 * x.exp()).collect::<Vec<_>>());
+        let b = (xb.clone(), xb.iter().map(|x| 8.0 * x.exp()).collect::<Vec<_>>());
+        let (x, y) = geometric_mean_curve(&[a.clone(), b], 7).unwrap();
+        assert!((x[0] - 0.6).abs() < 1e-12 && (x[6] - 0.9).abs() < 1e-12);
+        for (x, y) in x.iter().zip(&y) {
+            assert!((y / (4.0 * x.exp()) - 1.0).abs() < 1e-9, "{x} {y}");
+        }
+        assert_eq!(geometric_mean_curve(std::slice::from_ref(&a), 7), Some(a.clone()));
+        let far = (vec![0.95, 0.97], vec![1.0, 2.0]);
+        assert_eq!(geometric_mean_curve(&[a, far], 7), None);
+    }
     use crate::moduli::{ModuliSource, Skorokhod, TemperatureScaling};
 
     /// A die run made by the closed-form model: ρ̇ = ρ (P + σ_sint)/(η_v + 4η_s/3), with the
