@@ -121,6 +121,7 @@ impl Stage for Macro {
                     particle_radius_m: None,
                     table: Some(table.clone()),
                     interpolation: Some(Interpolation::Fit),
+                    initial_neck_radius_over_r: None,
                     temperature_scaling: None,
                     reference_temperature_k: None,
                     activation_energy_kj_mol: None,

@@ -21,6 +21,7 @@ use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use sinterscale_continuum::dem_series::{collapse_on_neck, geometric_mean_curve, spread_of_curves, NeckCollapse};
 use sinterscale_continuum::moduli::{ModuliSource, Skorokhod, TemperatureScaling};
+use sinterscale_continuum::neck::{exponent_through_origin, NeckDependence, NeckOffsetModuli};
 use sinterscale_continuum::rve_series::{moduli_along_rve_run, rates_at_reference, sintering_stress_from_free, RveSample, RveSeries};
 use sinterscale_continuum::{
     Elasticity, Interpolation, Loading, Model, ModuliFit, ModuliSample, ModuliTable, Provenance, Settings, TabulatedModuli,
@@ -181,6 +182,11 @@ pub struct RveModuliStudy {
     pub closure: Vec<ClosureRow>,
     pub fit: Option<ModuliFit>,
     pub skorokhod_eta0_pa_s: Option<f64>,
+    /// The mean neck radius as a second state variable of the die table (crates/continuum/src/neck.rs).
+    pub neck: Option<NeckStudy>,
+    /// The die path's spreads of η/(1 + δ/ā(ρ))^m at equal density, across all its runs.
+    pub die_eta_v_spread_on_density_and_neck_median: Option<f64>,
+    pub die_eta_s_spread_on_density_and_neck_median: Option<f64>,
     /// The moduli table of the die path (`sinter macro` reads it).
     pub table: Option<PathBuf>,
     pub figures: Vec<PathBuf>,
@@ -373,6 +379,104 @@ fn run_missing(
 
 /// The collapse across pressures of the seeds' geometric-mean curves, and the seeds' scatter at
 /// one pressure (the largest over the pressures); None unless every pressure has two seeds or more.
+/// The die table's neck dependence, measured on its runs (see `sinterscale_continuum::neck`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct NeckStudy {
+    pub dependence: NeckDependence,
+    /// Spread across the runs of η/(a/ā(ρ))^m at equal density (the collapse on (ρ, a/r)),
+    /// all runs as separate curves, and of the seeds' mean curves where there are several seeds.
+    pub eta_v_spread_median: Option<f64>,
+    pub eta_v_spread_max: Option<f64>,
+    pub eta_s_spread_median: Option<f64>,
+    pub eta_s_spread_max: Option<f64>,
+    pub seed_mean: Option<SeedMeanCollapse>,
+    /// Each run's offset δ = a/r − ā(ρ) at its first and last window.
+    pub offsets: Vec<NeckOffset>,
+    /// The closure of the die runs with their own offsets (δ at the first window, kept).
+    pub closure: Vec<ClosureRow>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct NeckOffset {
+    pub name: String,
+    pub pressure_pa: f64,
+    pub offset_start: f64,
+    pub offset_end: f64,
+}
+
+/// Fits the exponents of η_v and η_s in a/r at fixed ρ to the runs' samples against the table
+/// (`tm`, at its reference temperature, which the samples are scaled to) and ā(ρ) from the pooled
+/// rows, and measures the collapse of the rescaled moduli; None without three usable samples.
+fn neck_study(
+    pooled: &[(ModuliSample, f64)],
+    tm: &TabulatedModuli,
+    runs: &[&(RveRunSpec, Vec<RveSample>, RveSummary)],
+    pressures: &[f64],
+) -> Option<NeckStudy> {
+    let rows: Vec<&(ModuliSample, f64)> = pooled.iter().filter(|p| p.1 > 0.0).collect();
+    if rows.len() < 2 {
+        return None;
+    }
+    let mut dependence = NeckDependence {
+        relative_density: rows.iter().map(|p| p.0.relative_density).collect(),
+        neck_radius_over_r: rows.iter().map(|p| p.1).collect(),
+        eta_v_exponent: 0.0,
+        eta_s_exponent: 0.0,
+    };
+    let abar = dependence.mean_neck();
+    let t_ref = tm.table.reference_temperature_k;
+    let usable =
+        |s: &&RveSample| s.neck_radius_over_r > 0.0 && s.eta_v_pa_s.is_some_and(|v| v > 0.0) && s.eta_s_pa_s.is_some_and(|v| v > 0.0);
+    let (mut pv, mut ps) = (Vec::new(), Vec::new());
+    for r in runs {
+        for x in r.1.iter().filter(usable) {
+            let q = (x.neck_radius_over_r / abar.eval(x.relative_density)).ln();
+            let m = tm.moduli(x.relative_density, t_ref);
+            pv.push((q, (x.eta_v_pa_s.unwrap_or(f64::NAN) / m.eta_v_pa_s).ln()));
+            ps.push((q, (x.eta_s_pa_s.unwrap_or(f64::NAN) / m.eta_s_pa_s).ln()));
+        }
+    }
+    dependence.eta_v_exponent = exponent_through_origin(&pv)?;
+    dependence.eta_s_exponent = exponent_through_origin(&ps)?;
+    // the moduli divided by their neck factor: one curve of ρ if (ρ, a/r) is the state
+    let rescaled: Vec<(f64, Vec<RveSample>)> = runs
+        .iter()
+        .map(|r| {
+            let v = r.1.iter().filter(usable).map(|x| {
+                let q = x.neck_radius_over_r / abar.eval(x.relative_density);
+                RveSample {
+                    eta_v_pa_s: x.eta_v_pa_s.map(|e| e / q.powf(dependence.eta_v_exponent)),
+                    eta_s_pa_s: x.eta_s_pa_s.map(|e| e / q.powf(dependence.eta_s_exponent)),
+                    ..*x
+                }
+            });
+            (r.0.pressure_pa, v.collect())
+        })
+        .collect();
+    let cv: Curves = rescaled.iter().filter_map(|r| curve_of(&r.1, |s| s.eta_v_pa_s)).collect();
+    let cs: Curves = rescaled.iter().filter_map(|r| curve_of(&r.1, |s| s.eta_s_pa_s)).collect();
+    let (v, sh) = (spread_of_curves(&cv, 10), spread_of_curves(&cs, 10));
+    let by_run: Vec<(f64, &[RveSample])> = rescaled.iter().map(|r| (r.0, r.1.as_slice())).collect();
+    let offsets = runs
+        .iter()
+        .map(|r| {
+            let u: Vec<&RveSample> = r.1.iter().filter(usable).collect();
+            let off = |x: Option<&&RveSample>| x.map_or(0.0, |x| x.neck_radius_over_r - abar.eval(x.relative_density));
+            NeckOffset { name: r.0.name(), pressure_pa: r.0.pressure_pa, offset_start: off(u.first()), offset_end: off(u.last()) }
+        })
+        .collect();
+    Some(NeckStudy {
+        eta_v_spread_median: v.map(|x| x.1),
+        eta_v_spread_max: v.map(|x| x.2),
+        eta_s_spread_median: sh.map(|x| x.1),
+        eta_s_spread_max: sh.map(|x| x.2),
+        seed_mean: seed_mean_collapse(&by_run, pressures, true),
+        dependence,
+        offsets,
+        closure: Vec::new(),
+    })
+}
+
 /// Curves y(ρ), one per run.
 type Curves = Vec<(Vec<f64>, Vec<f64>)>;
 
@@ -655,7 +759,7 @@ pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn
     // the table from the die path, the closure, the plots
     let die_runs = of(StressPath::Die);
     let pooled = pooled_table(&die_runs.iter().map(|r| r.1.as_slice()).collect::<Vec<_>>());
-    let (mut fit, mut table_path, mut closure, mut eta0) = (None, None, Vec::new(), None);
+    let (mut fit, mut table_path, mut closure, mut eta0, mut neck) = (None, None, Vec::new(), None, None);
     if pooled.len() >= 3 {
         let prov = Provenance {
             source: SourceKind::Dem,
@@ -682,16 +786,24 @@ pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn
             .into_iter()
             .collect(),
         };
-        let table = ModuliTable::from_samples(t_hold, prov, pooled.iter().map(|p| p.0).collect()).map_err(anyhow::Error::msg)?;
+        let mut table = ModuliTable::from_samples(t_hold, prov, pooled.iter().map(|p| p.0).collect()).map_err(anyhow::Error::msg)?;
         let tp = out.join("moduli-table-rve.csv");
-        table.write(&tp)?;
         fit = Some(table.fit);
         let scaling =
             TemperatureScaling::Arrhenius { q_j_mol: src.law.params.material.gb_diffusion.q_j_mol, reference_temperature_k: t_hold };
         let tm = TabulatedModuli::new(table.clone(), Interpolation::Pchip, scaling);
+        // the neck as a second state variable: the exponents (written with the table, beside
+        // its rows' mean a/r), the collapse on (ρ, a/r) and the offsets' drift along the runs
+        let mut neck_found = neck_study(&pooled, &tm, &die_runs, &s.rve.pressures_pa);
+        if let Some(n) = &neck_found {
+            let round = |x: f64| toml::Value::Float((x * 1e4).round() / 1e4);
+            table.provenance.parameters.insert("eta_v_neck_exponent".into(), round(n.dependence.eta_v_exponent));
+            table.provenance.parameters.insert("eta_s_neck_exponent".into(), round(n.dependence.eta_s_exponent));
+        }
+        table.write(&tp)?;
         // closure: the continuum die path from each RVE die run's state at the start of the
         // windows (its density, the cycle's T(t) and P), through the hold
-        for r in &die_runs {
+        let close = |r: &(RveRunSpec, Vec<RveSample>, RveSummary), moduli: &dyn ModuliSource| -> anyhow::Result<Option<ClosureRow>> {
             let series = read_series(&out.join(r.0.name()).join("rve.csv"))?;
             let t_start = r.1.first().map_or(src.hold.0, |x| x.time_s - 0.5 * opts.window_s);
             let k0 = series.time_s.iter().position(|&t| t >= t_start).unwrap_or(0);
@@ -699,7 +811,7 @@ pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn
             // to the end of the stretch the moduli were read from
             let t_end = runs.iter().find(|x| x.name == r.0.name()).map_or(src.hold.1, |x| x.moduli_until_s);
             if t_end <= t_a + opts.window_s {
-                continue;
+                return Ok(None);
             }
             let temp = Schedule::new(
                 std::iter::once((0.0, src.temperature.eval(t_a)))
@@ -707,7 +819,7 @@ pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn
                     .collect(),
             )
             .map_err(anyhow::Error::msg)?;
-            let model = Model { moduli: &tm, elasticity: Elasticity::Rigid, thermal_expansion_per_k: 0.0 };
+            let model = Model { moduli, elasticity: Elasticity::Rigid, thermal_expansion_per_k: 0.0 };
             let rec = model
                 .simulate(&Loading::die(Schedule::constant(r.0.pressure_pa), temp), rho_a, t_end - t_a, &Settings::new(5.0))
                 .map_err(|e| anyhow::anyhow!("closure of {}: {e}", r.0.name()))?;
@@ -729,15 +841,26 @@ pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn
                 dmax = dmax.max((c - series.relative_density[k]).abs());
                 last = (series.relative_density[k], c);
             }
-            closure.push(ClosureRow {
+            Ok(Some(ClosureRow {
                 pressure_pa: r.0.pressure_pa,
                 start_time_s: t_a,
                 start_density: rho_a,
                 rve_final: last.0,
                 continuum_final: last.1,
                 max_abs_difference: dmax,
-            });
+            }))
+        };
+        for r in &die_runs {
+            closure.extend(close(r, &tm)?);
         }
+        // and the closure with each run's own neck offset, kept from its first window
+        if let Some(n) = neck_found.as_mut() {
+            for (r, o) in die_runs.iter().zip(n.offsets.clone()) {
+                let m = NeckOffsetModuli::new(Box::new(tm.clone()), n.dependence.clone(), o.offset_start);
+                n.closure.extend(close(r, &m)?);
+            }
+        }
+        neck = neck_found;
         table_path = Some(tp);
         let unit = Skorokhod { eta0_pa_s: 1.0, k_pa: 0.0, scaling: TemperatureScaling::None };
         let mid = pooled[pooled.len() / 2].0;
@@ -857,6 +980,39 @@ pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn
             c.max_abs_difference
         ));
     }
+    if let Some(n) = &neck {
+        let d = &n.dependence;
+        text.push_str(&format!(
+            "  neck as a second state variable: at fixed ρ, η_v ∝ (a/r)^{:.2}, η_s ∝ (a/r)^{:.2}; the collapse of η/(a/ā(ρ))^m across the die runs: η_v {} (max {}), η_s {} (max {}){}\n",
+            d.eta_v_exponent,
+            d.eta_s_exponent,
+            pct(n.eta_v_spread_median),
+            pct(n.eta_v_spread_max),
+            pct(n.eta_s_spread_median),
+            pct(n.eta_s_spread_max),
+            n.seed_mean.as_ref().map_or(String::new(), |m| format!(
+                "; the seeds' mean curves: η_v {} (max {}), η_s {}",
+                pct(Some(m.eta_v_spread_median)),
+                pct(Some(m.eta_v_spread_max)),
+                pct(m.eta_s_spread_median)
+            ))
+        ));
+        for o in &n.offsets {
+            text.push_str(&format!(
+                "    {}: a/r − ā(ρ) {:+.4} at the first window, {:+.4} at the last\n",
+                o.name, o.offset_start, o.offset_end
+            ));
+        }
+        for c in &n.closure {
+            text.push_str(&format!(
+                "    closure with the run's own neck offset at {:.0} MPa: RVE {:.4}, continuum {:.4}, max |Δρ| {:.4}\n",
+                c.pressure_pa / 1e6,
+                c.rve_final,
+                c.continuum_final,
+                c.max_abs_difference
+            ));
+        }
+    }
     if let (Some(f), Some(tp)) = (&fit, &table_path) {
         text.push_str(&format!(
             "  table (die path): η_s = {:.3e} ρ^{:.2}, η_v = {:.3e} ρ^{:.2}/(1−ρ)^{:.2}, σ_sint = {:.3e} ρ^{:.2} → {}\n",
@@ -893,6 +1049,9 @@ pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn
         closure,
         fit,
         skorokhod_eta0_pa_s: eta0,
+        die_eta_v_spread_on_density_and_neck_median: neck.as_ref().and_then(|n| n.eta_v_spread_median),
+        die_eta_s_spread_on_density_and_neck_median: neck.as_ref().and_then(|n| n.eta_s_spread_median),
+        neck,
         table: table_path,
         figures,
         wall_s: t0.elapsed().as_secs_f64(),

@@ -61,7 +61,7 @@ fn rve_study_writes_the_table_and_the_spreads() {
     }
     // the collapse of the die path across its two pressures: a spread is a ratio
     // (max − min)/geometric mean, between 0 and 2
-    for key in ["die_eta_v_spread_median", "die_eta_s_spread_median"] {
+    for key in ["die_eta_v_spread_median", "die_eta_s_spread_median", "die_eta_v_spread_on_density_and_neck_median"] {
         let s = v[key].as_f64().unwrap_or_else(|| panic!("{key}: {}", v["text"]));
         assert!((0.0..2.0).contains(&s), "{key} = {s}");
     }
@@ -78,6 +78,16 @@ fn rve_study_writes_the_table_and_the_spreads() {
     }
     let necks = table.provenance.parameters["neck_radius_over_r"].as_array().unwrap();
     assert_eq!(necks.len(), table.samples.len());
+    // the neck dependence the study fitted, written with the table: the moduli grow with the
+    // neck at fixed density (η_n ∝ a⁴ in the contact law), and the closure with each run's own
+    // neck offset is reported beside the plain one
+    let m_v = table.provenance.parameters["eta_v_neck_exponent"].as_float().unwrap();
+    assert!(m_v > 0.0 && m_v < 8.0, "η_v exponent {m_v}");
+    let nc = v["neck"]["closure"].as_array().unwrap();
+    assert_eq!(nc.len(), v["closure"].as_array().unwrap().len());
+    for c in nc {
+        assert!(c["max_abs_difference"].as_f64().unwrap() < 0.02, "{c}");
+    }
     // the continuum closure of the die path is reported for each pressure
     assert_eq!(v["closure"].as_array().unwrap().len(), 2);
     assert!(d.join("out/eta_v-rve.png").exists() && d.join("out/moduli-rve.json").exists());

@@ -4,6 +4,7 @@
 
 use crate::closed_form::SkorokhodConst;
 use crate::moduli::{ModuliSource, Skorokhod, TemperatureScaling};
+use crate::neck::{NeckDependence, NeckOffsetModuli};
 use crate::point::{Elasticity, Loading, Model, Record, Settings, SolveError};
 use crate::schedule::Schedule;
 use crate::table::{Interpolation, ModuliTable, TabulatedModuli};
@@ -64,6 +65,10 @@ pub struct MaterialSection {
     pub table: Option<PathBuf>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub interpolation: Option<Interpolation>,
+    /// The mean neck radius a/r at the start (model = "table" with a neck dependence, written by
+    /// an RVE study: crates/continuum/src/neck.rs); absent: the table's own necks ā(ρ).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub initial_neck_radius_over_r: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub temperature_scaling: Option<ScalingKind>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -247,7 +252,11 @@ impl Case {
 
         let (moduli, skorokhod): (Box<dyn ModuliSource>, Option<Skorokhod>) = match m.model {
             ModelKind::Skorokhod => {
-                for (key, given) in [("material.table", m.table.is_some()), ("material.interpolation", m.interpolation.is_some())] {
+                for (key, given) in [
+                    ("material.table", m.table.is_some()),
+                    ("material.interpolation", m.interpolation.is_some()),
+                    ("material.initial_neck_radius_over_r", m.initial_neck_radius_over_r.is_some()),
+                ] {
                     if given {
                         return Err(c.invalid(key, "belongs to model = \"table\", not \"skorokhod\""));
                     }
@@ -318,7 +327,33 @@ impl Case {
                         }
                     }
                 };
-                (Box::new(TabulatedModuli::new(table, m.interpolation.unwrap_or(Interpolation::Pchip), scaling)), None)
+                let neck = match m.initial_neck_radius_over_r {
+                    None => None,
+                    Some(a) => {
+                        let a = c.range("material.initial_neck_radius_over_r", a, Some((0.0, false)), Some((1.0, false)))?;
+                        let dep = NeckDependence::from_table(&table)
+                            .map_err(|e| c.invalid("material.table", format!("{}: {e}", path.display())))?
+                            .ok_or_else(|| {
+                                c.invalid(
+                                    "material.initial_neck_radius_over_r",
+                                    format!(
+                                        "the table {} gives no neck dependence (neck_radius_over_r, eta_v_neck_exponent, eta_s_neck_exponent in its provenance parameters: an RVE study writes them)",
+                                        path.display()
+                                    ),
+                                )
+                            })?;
+                        Some((a, dep))
+                    }
+                };
+                let tm = TabulatedModuli::new(table, m.interpolation.unwrap_or(Interpolation::Pchip), scaling);
+                match neck {
+                    None => (Box::new(tm), None),
+                    // δ = a/r − ā(ρ0), kept (neck.rs); ρ0 is read again below with its checks
+                    Some((a, dep)) => {
+                        let delta = dep.offset(f.path.initial_relative_density, a);
+                        (Box::new(NeckOffsetModuli::new(Box::new(tm), dep, delta)), None)
+                    }
+                }
             }
         };
 

@@ -21,6 +21,7 @@ pub mod dem_series;
 pub mod extract;
 pub mod fem;
 pub mod moduli;
+pub mod neck;
 pub mod part;
 pub mod point;
 pub mod rve_series;

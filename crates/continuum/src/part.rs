@@ -206,6 +206,12 @@ impl PartCase {
             axial_strain_rate_per_s: None,
             axial_strain_rate_schedule: None,
         };
+        if f.material.initial_neck_radius_over_r.is_some() {
+            return Err(c.invalid(
+                "material.initial_neck_radius_over_r",
+                "the part model carries no neck state per element (crates/continuum/src/neck.rs): its table is used with its own mean necks ā(ρ); leave it out",
+            ));
+        }
         // The powder's thermal strain in a rigid die: the die would have to expand with it, and
         // a viscous-only body held from expanding carries 3αṪη_v (~1e36 Pa at room temperature):
         // the elastic limit this model lacks. So a die case applies none (docs/part.md §1).

@@ -241,3 +241,72 @@ fn bad_cases_name_file_and_key() {
     let e = error_of(&text);
     assert!(e.to_string().contains("nope.csv"), "{e}");
 }
+
+/// A table with a neck dependence (as an RVE study writes it): a point whose necks are those of
+/// the table at its start density runs as the table alone; one whose necks are 10 % larger
+/// densifies (1.1)^−3 as fast at first, with η_v and η_s ∝ (a/r)³ at fixed ρ; a table without a
+/// neck dependence and a part case refuse the key, by name.
+#[test]
+fn a_tables_neck_dependence_scales_the_densification_rate_by_the_power_law() {
+    let dir = tempfile::tempdir().unwrap();
+    let sk = Skorokhod::new(4e10, 2.0, 3.97e-6, TemperatureScaling::None);
+    let rows: Vec<f64> = (0..8).map(|i| 0.6 + 0.04 * i as f64).collect();
+    let samples: Vec<ModuliSample> = rows
+        .iter()
+        .map(|&r| {
+            let m = sk.moduli(r, 1673.0);
+            ModuliSample { relative_density: r, eta_s_pa_s: m.eta_s_pa_s, eta_v_pa_s: m.eta_v_pa_s, sigma_sint_pa: m.sigma_sint_pa }
+        })
+        .collect();
+    // ā(ρ) = 0.30 + 0.75 (ρ − 0.6): linear, which the monotone cubic reproduces exactly
+    let abar = |r: f64| 0.30 + 0.75 * (r - 0.6);
+    let mut parameters = std::collections::BTreeMap::new();
+    parameters.insert("neck_radius_over_r".to_string(), toml::Value::Array(rows.iter().map(|&r| toml::Value::Float(abar(r))).collect()));
+    parameters.insert("eta_v_neck_exponent".to_string(), toml::Value::Float(3.0));
+    parameters.insert("eta_s_neck_exponent".to_string(), toml::Value::Float(3.0));
+    let prov = |parameters| Provenance {
+        source: SourceKind::ClosedForm,
+        description: "Skorokhod samples with a neck dependence".into(),
+        created_by: "case.rs test".into(),
+        material: "NiAl".into(),
+        particle_radius_m: Some(3.97e-6),
+        activation_energy_kj_mol: Some(213.0),
+        runs: vec![],
+        parameters,
+    };
+    ModuliTable::from_samples(1673.0, prov(parameters), samples.clone()).unwrap().write(&dir.path().join("moduli.csv")).unwrap();
+    ModuliTable::from_samples(1673.0, prov(Default::default()), samples).unwrap().write(&dir.path().join("plain.csv")).unwrap();
+    let text = std::fs::read_to_string(example("die-30mpa.toml")).unwrap();
+    let (start, end) = (text.find("[material]").unwrap(), text.find("[path]").unwrap());
+    let run = |table: &str, neck: Option<f64>| {
+        let key = neck.map_or(String::new(), |a| format!("initial_neck_radius_over_r = {a}\n"));
+        let case_text = format!(
+            "{}[material]\nmodel = \"table\"\ntable = \"{table}\"\ninterpolation = \"pchip\"\n{key}\n{}",
+            &text[..start],
+            &text[end..]
+        );
+        let file = dir.path().join("neck-die.toml");
+        std::fs::write(&file, case_text).unwrap();
+        Case::load(&file).map(|c| c.run().unwrap())
+    };
+    let rho0 = 0.65;
+    let plain = run("moduli.csv", None).unwrap();
+    let own = run("moduli.csv", Some(abar(rho0))).unwrap();
+    let larger = run("moduli.csv", Some(1.1 * abar(rho0))).unwrap();
+    assert_eq!(plain.len(), own.len());
+    for (a, b) in plain.iter().zip(&own) {
+        assert!((a.relative_density - b.relative_density).abs() < 1e-12, "{} vs {}", a.relative_density, b.relative_density);
+    }
+    // the rate between 10 and 20 s (past the elastic lag, ~0.1 s; ρ moves by ~3e-3, which
+    // changes (1 + δ/ā(ρ))³ by < 0.3 %)
+    let rate = |rec: &[sinterscale_continuum::point::Record]| {
+        let at = |t: f64| rec.iter().find(|r| (r.time_s - t).abs() < 1e-9).unwrap().relative_density;
+        at(20.0) - at(10.0)
+    };
+    let ratio = rate(&larger) / rate(&plain);
+    assert!((ratio / 1.1f64.powi(-3) - 1.0).abs() < 0.01, "rate ratio {ratio}, expected {}", 1.1f64.powi(-3));
+    let e = run("plain.csv", Some(0.4)).unwrap_err().to_string();
+    assert!(e.contains("material.initial_neck_radius_over_r") && e.contains("no neck dependence"), "{e}");
+    let e = run("moduli.csv", Some(1.5)).unwrap_err().to_string();
+    assert!(e.contains("material.initial_neck_radius_over_r"), "{e}");
+}
