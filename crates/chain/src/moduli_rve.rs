@@ -68,6 +68,11 @@ pub struct RveStudyRun {
     pub moduli_until_s: f64,
     /// (time, density) of the first row that was not quasi-static, when the run was cut there.
     pub cut_at: Option<(f64, f64)>,
+    /// A uniaxial run whose cell flattened: when it ended, and why (`RveSummary::ended_early`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ended_early_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ended_early: Option<String>,
     pub max_stress_error_hold: f64,
     pub dt_min_s: f64,
     pub cycle_steps: u64,
@@ -273,7 +278,10 @@ pub struct RunWindows {
 }
 
 /// The windowed samples of one finished run (see [`RunWindows`]).
-pub fn run_samples(s: &RveSetup, csv: &Path, opts: &RveStudyOptions) -> Result<RunWindows> {
+///
+/// `not_before`: a time the stretch may not start before (the uniaxial path: the end of its
+/// lateral release, when its stress is the path's).
+pub fn run_samples(s: &RveSetup, csv: &Path, opts: &RveStudyOptions, not_before: Option<f64>) -> Result<RunWindows> {
     let series = read_series(csv)?;
     let src = &s.source;
     let (h0, h1) = src.hold;
@@ -282,6 +290,7 @@ pub fn run_samples(s: &RveSetup, csv: &Path, opts: &RveStudyOptions) -> Result<R
         Some(tmin) => series.time_s.iter().zip(&series.temperature_k).find(|(_, &t)| t >= tmin).map(|(&x, _)| x).unwrap_or(h0),
         None => h0,
     };
+    let t_from = not_before.map_or(t_from, |t| t_from.max(t));
     // a row that is not quasi-static ends the stretch: its stresses are not the material's
     // (measured: the cells become unstable where the mean neck reaches the limit r sin(Ψ/2),
     // ρ ≈ 0.90 at 30 MPa hydrostatic)
@@ -297,6 +306,8 @@ pub fn run_samples(s: &RveSetup, csv: &Path, opts: &RveStudyOptions) -> Result<R
         Some(k) => (t_from, Some((series.time_s[k], series.relative_density[k]))),
         None => (h1, None),
     };
+    // a uniaxial run that ended early (its cell flattened) has rows only to its end
+    let t_to = t_to.min(series.time_s.last().copied().unwrap_or(t_to));
     let out = if t_to - t_from >= opts.window_s {
         moduli_along_rve_run(&series, opts.window_s, t_from, t_to).map_err(anyhow::Error::msg).with_context(|| csv.display().to_string())?
     } else {
@@ -614,7 +625,15 @@ pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn
         }
         let sum: RveSummary =
             serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json"))?).with_context(|| dir.display().to_string())?;
-        let rw = run_samples(s, &dir.join("rve.csv"), opts)?;
+        // the uniaxial path is the path only once its lateral stress is released (before, it is
+        // hydrostatic, with no shear: η_s from it was noise, spreads of 60–170 % measured)
+        let released = sum.lateral_release_s.map(|t| t + rve::UNIAXIAL_RELEASE_S);
+        let rw = run_samples(
+            s,
+            &dir.join("rve.csv"),
+            opts,
+            if spec.path == StressPath::Uniaxial { released.or(Some(f64::INFINITY)) } else { None },
+        )?;
         let mut x = rw.samples;
         // an isotropic path has no deviatoric stress to drive a shear rate: the cell's fabric
         // anisotropy gives one (a few %, tests/rve.rs), and η_s from it is noise (measured: a
@@ -664,6 +683,8 @@ pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn
             quasi_static: ke_w < KINETIC_TO_ELASTIC_LIMIT && ub_w < UNBALANCED_LIMIT,
             moduli_until_s: rw.t_to,
             cut_at: rw.cut,
+            ended_early_s: sum.ended_early_s,
+            ended_early: sum.ended_early.clone(),
             max_stress_error_hold: sum.max_stress_error_hold,
             dt_min_s: sum.dt_min_s,
             cycle_steps: sum.cycle_steps,
@@ -896,9 +917,10 @@ pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn
             r.neck_radius_over_r_final,
             r.max_kinetic_to_elastic_in_windows,
             r.max_unbalanced_in_windows,
-            match r.cut_at {
-                Some((t, rho)) => format!(" (NOT quasi-static from t = {t:.0} s, ρ {rho:.4}: moduli read to t = {:.0} s)", r.moduli_until_s),
-                None => String::new(),
+            match (r.cut_at, r.ended_early_s) {
+                (Some((t, rho)), _) => format!(" (NOT quasi-static from t = {t:.0} s, ρ {rho:.4}: moduli read to t = {:.0} s)", r.moduli_until_s),
+                (None, Some(t)) => format!(" (ended at t = {t:.0} s: the compact failed and the cell flattened)"),
+                (None, None) => String::new(),
             },
             r.max_stress_error_hold,
             r.cycle_steps,

@@ -188,3 +188,29 @@ fn a_pressed_cell_stays_quasi_static_through_the_papers_hold() {
     assert!(sum.density_end_of_hold > sum.density_hold_start + 0.1, "{sum:?}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// A uniaxial cell released too early fails under its load, and the run says so instead of
+/// erroring: 300 spheres at 30 MPa released at a/r 0.3 (docs/rve.md: the 1000-sphere cells at 15
+/// and 30 MPa failed so). The observable of the failure is the density falling under the load
+/// (the compact dilates as it spreads), and the run ends where the box is too thin, with its rows
+/// up to there and finite densities in the summary.
+#[test]
+fn a_uniaxial_cell_that_fails_under_its_load_ends_with_its_rows() {
+    let d = tmp("uniaxial-fails");
+    let die = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/dem/sinter-quick.toml");
+    let rve = RveSection { particles: 300, packing_friction: 0.3, uniaxial_release_neck: 0.3, ..RveSection::default() };
+    let s = RveSetup::load(&die, rve, &d.join("study.toml"), d.clone()).unwrap();
+    let packed = pack(&s, 1, &mut |_| {}).unwrap();
+    let spec = RveRunSpec { path: StressPath::Uniaxial, pressure_pa: 30e6, seed: 1 };
+    let sum = cycle(&s, packed.duplicate(s.source.law.clone()), spec, packed.density, &d.join(spec.name()), &mut |_| {}).unwrap();
+    let t_end = sum.ended_early_s.unwrap_or_else(|| panic!("the cell did not fail: {sum:?}"));
+    assert!(sum.ended_early.as_deref().unwrap().contains("twice the pair cutoff"), "{sum:?}");
+    let t = rows(&d.join(spec.name()).join("rve.csv"));
+    let (time, rho) = (t.column("time_s").unwrap(), t.column("relative_density").unwrap());
+    assert!((time[time.len() - 1] - t_end).abs() < 1e-6, "last row at {} s, ended at {t_end} s", time[time.len() - 1]);
+    let peak = rho.iter().cloned().fold(0.0, f64::max);
+    assert!(rho[rho.len() - 1] < peak - 0.05, "ρ peak {peak}, at the end {}", rho[rho.len() - 1]);
+    assert!(sum.density_hold_start.is_finite() && sum.density_end_of_hold.is_finite(), "{sum:?}");
+    assert!(serde_json::to_string(&sum).is_ok());
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -32,7 +32,7 @@
 
 mod run;
 
-pub use run::{cycle, pack, Packed, RveRow, RveSummary, COLUMNS};
+pub use run::{cycle, pack, Packed, RveRow, RveSummary, COLUMNS, UNIAXIAL_RELEASE_NECK, UNIAXIAL_RELEASE_S};
 
 use super::hot_press::SinterSetup;
 use crate::distribution::SizeDistribution;
@@ -119,6 +119,10 @@ pub struct RveSection {
     /// CSV interval on the heating clock (default 30 s).
     #[serde(default = "default_csv")]
     pub csv_every_s: f64,
+    /// The uniaxial path is pressed hydrostatically until the mean neck a/r reaches this, then
+    /// its lateral stress is released (default 0.3; see `run::controls`).
+    #[serde(default = "default_release_neck")]
+    pub uniaxial_release_neck: f64,
 }
 
 fn default_particles() -> usize {
@@ -135,6 +139,9 @@ fn default_packing_friction() -> f64 {
 }
 fn default_jam() -> f64 {
     0.5e6
+}
+fn default_release_neck() -> f64 {
+    run::UNIAXIAL_RELEASE_NECK
 }
 fn default_paths() -> Vec<StressPath> {
     vec![StressPath::Free, StressPath::Hydrostatic, StressPath::Die, StressPath::Uniaxial]
@@ -237,6 +244,7 @@ impl RveSetup {
         c.range("rve.initial_density", rve.initial_density, Some((0.5, true)), Some((0.66, true)))?;
         c.non_negative("rve.packing_friction", rve.packing_friction)?;
         c.positive("rve.jam_pressure_pa", rve.jam_pressure_pa)?;
+        c.range("rve.uniaxial_release_neck", rve.uniaxial_release_neck, Some((0.0, false)), Some((1.0, false)))?;
         if rve.paths.is_empty() {
             return Err(c.invalid("rve.paths", "give at least one of \"free\", \"hydrostatic\", \"die\", \"uniaxial\""));
         }

@@ -276,8 +276,13 @@ const CHECK_EVERY_S: f64 = 5.0;
 /// Seconds over which the uniaxial path releases its lateral stress (and free sintering its
 /// packing pressure).
 pub const UNIAXIAL_RELEASE_S: f64 = 120.0;
-/// The mean neck radius a/r at which the uniaxial path starts to release its lateral stress.
-pub const UNIAXIAL_RELEASE_NECK: f64 = 0.3;
+/// The mean neck radius a/r at which the uniaxial path starts to release its lateral stress
+/// (the default of `rve.uniaxial_release_neck`). Measured, 1000 spheres, the paper's cycle:
+/// released at a/r 0.3 the cells at 15 and 30 MPa failed within ~500 s (they dilated, ρ 0.6155 →
+/// 0.387 at 15 MPa, and spread until the box was under twice the pair cutoff); released at 0.45,
+/// the 15 MPa cell runs to the end of the hold, quasi-static (ρ 0.7427), and the 30 MPa one fails
+/// ~540 s after its release (ρ 0.70 → 0.64); at 0.55 both fail within ~30 s of theirs.
+pub const UNIAXIAL_RELEASE_NECK: f64 = 0.45;
 
 /// The axes' controls of a path at pressure `p` at heating-clock time `t` (the die's lateral
 /// axes: strain rate 0).
@@ -499,6 +504,14 @@ pub struct RveSummary {
     pub lost_contact_states: u64,
     /// Uniaxial path: when the lateral stress began to be released (heating clock), s.
     pub lateral_release_s: Option<f64>,
+    /// Uniaxial path: when the run ended before the cycle's end because the cell had flattened
+    /// to twice the pair cutoff on an axis (the compact failed under σ_z with no lateral support:
+    /// it dilates and spreads, see [`UNIAXIAL_RELEASE_NECK`]), and why. The densities "at the
+    /// hold" are then those at the end.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ended_early_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ended_early: Option<String>,
 }
 
 /// Cold loading and the cycle of one run from a packed cell (consumed), into `out_dir/rve.csv`
@@ -610,6 +623,7 @@ pub fn cycle(
     let (mut dt_min, mut ms_min, mut ms_max) = (f64::INFINITY, f64::INFINITY, 0.0f64);
     let (mut changes, mut since_check, mut since_check_s) = (0u32, 0u64, 0.0f64);
     let (mut rho_hold0, mut rho_hold1) = (f64::NAN, f64::NAN);
+    let mut ended: Option<(f64, String)> = None;
     let mut last_print = Instant::now();
     let mut thermal = 0.0f64;
     let eps = 1e-9;
@@ -628,15 +642,34 @@ pub fn cycle(
             c.control = ctrl;
         }
         if !w.cell.as_ref().is_some_and(|c| c.fits(1.02 * c.list_reach)) {
+            let message = format!(
+                "the periodic box of the {} run shrank to {} µm at t = {t:.0} s, under twice the pair cutoff {:.1} µm on an axis",
+                spec.name(),
+                w.cell.as_ref().map_or(String::new(), |c| format!(
+                    "{:.1} × {:.1} × {:.1}",
+                    c.lengths.x * 1e6,
+                    c.lengths.y * 1e6,
+                    c.lengths.z * 1e6
+                )),
+                w.cell.as_ref().map_or(0.0, |c| 2e6 * c.list_reach)
+            );
+            // a uniaxial cell that flattens is a compact that failed under its load (it dilates
+            // and spreads; measured with release at a/r 0.3, 1000 spheres: 15 MPa at t = 4082 s,
+            // 30 MPa at 3586 s): the path's physics, not a fault, so the run ends here with its
+            // rows; on the other paths a box this small means too few particles
+            if spec.path == StressPath::Uniaxial {
+                progress(&format!("  {message}: the uniaxial run ends here (the compact failed under its load)"));
+                let row = measure_row(&w, if t < hold0 - eps { 1 } else { 2 }, t, p, thermal, &ctrl);
+                if t > next_row - csv_dt + eps {
+                    table.push(row.values());
+                }
+                ended = Some((t, message));
+                break;
+            }
             return Err(InputError::Invalid {
                 file: src.press.config.clone(),
                 key: "rve.particles".into(),
-                message: format!(
-                    "the periodic box of the {} run shrank to {} µm at t = {t:.0} s, under twice the pair cutoff {:.1} µm on an axis: use more particles",
-                    spec.name(),
-                    w.cell.as_ref().map_or(String::new(), |c| format!("{:.1} × {:.1} × {:.1}", c.lengths.x * 1e6, c.lengths.y * 1e6, c.lengths.z * 1e6)),
-                    w.cell.as_ref().map_or(0.0, |c| 2e6 * c.list_reach)
-                ),
+                message: format!("{message}: use more particles"),
             });
         }
         let tm = t + 0.5 * k as f64 * dt;
@@ -678,9 +711,13 @@ pub fn cycle(
             since_check = 0;
             since_check_s = 0.0;
             let (ke, ub) = quasi_static_ratios(&w);
-            if spec.path == StressPath::Uniaxial && t_release.is_infinite() && mean_neck(&w).0 >= UNIAXIAL_RELEASE_NECK {
+            if spec.path == StressPath::Uniaxial && t_release.is_infinite() && mean_neck(&w).0 >= s.rve.uniaxial_release_neck {
                 t_release = t;
-                progress(&format!("  {}: t = {t:.0} s, a/r ≥ {UNIAXIAL_RELEASE_NECK}: the lateral stress is released", spec.name()));
+                progress(&format!(
+                    "  {}: t = {t:.0} s, a/r ≥ {}: the lateral stress is released",
+                    spec.name(),
+                    s.rve.uniaxial_release_neck
+                ));
             }
             let (k_now, _) = stiffness(&w);
             let stiffer = k_now > k_est.get();
@@ -741,6 +778,13 @@ pub fn cycle(
     let csv = out_dir.join("rve.csv");
     table.write_csv(&csv)?;
     let (neck, _) = mean_neck(&w);
+    if ended.is_some() {
+        let rho = w.relative_density();
+        if rho_hold0.is_nan() {
+            rho_hold0 = rho;
+        }
+        rho_hold1 = rho;
+    }
     let summary = RveSummary {
         name: spec.name(),
         path: spec.path,
@@ -767,6 +811,8 @@ pub fn cycle(
         csv,
         lost_contact_states: w.lost_states,
         lateral_release_s: t_release.is_finite().then_some(t_release),
+        ended_early_s: ended.as_ref().map(|e| e.0),
+        ended_early: ended.map(|e| e.1),
     };
     write_json(&out_dir.join("summary.json"), &summary)?;
     progress(&format!(
