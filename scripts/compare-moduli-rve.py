@@ -5,6 +5,12 @@ densities across their common range (linear interpolation of ln η in ρ), and t
 largest |B/A − 1|. Used for the mass-scale halving check (docs/rve.md):
 
     python3 scripts/compare-moduli-rve.py runs/moduli-rve runs/moduli-rve-half-mass die
+
+With --seed-mean, the runs of one path and pressure are first averaged over their seeds (the
+geometric mean of η at equal density over the seeds' common range; each study may have its own
+seeds): the size check with the seeds' scatter averaged out (docs/rve.md),
+
+    python3 scripts/compare-moduli-rve.py runs/moduli-rve-die runs/moduli-rve-4000 die --seed-mean
 """
 import csv
 import math
@@ -30,10 +36,50 @@ def at(c, x):
     return None
 
 
+def seed_mean(curves):
+    """The geometric mean of curves at 40 densities across their common range."""
+    lo, hi = max(c[0][0] for c in curves), min(c[-1][0] for c in curves)
+    if hi <= lo:
+        return []
+    xs = [lo + (hi - lo) * k / 39 for k in range(40)]
+    return [(x, math.exp(sum(math.log(at(c, x)) for c in curves) / len(curves))) for x in xs]
+
+
+def groups(d, path):
+    """moduli-PATH-PMPa-sN.csv files of a study by run name without the seed."""
+    out = {}
+    for name in sorted(os.listdir(d)):
+        if name.startswith(f"moduli-{path}-") and name.endswith(".csv"):
+            out.setdefault(name[: name.rindex("-s")], []).append(os.path.join(d, name))
+    return out
+
+
+def main_seed_mean(a, b, path):
+    worst = 0.0
+    ga, gb = groups(a, path), groups(b, path)
+    for key in sorted(set(ga) & set(gb)):
+        line = [f"{key[len('moduli-'):]} ({len(ga[key])} seeds against {len(gb[key])})"]
+        for col in ("eta_v_pa_s", "eta_s_pa_s"):
+            ca = seed_mean([curve(f, col) for f in ga[key]])
+            cb = seed_mean([curve(f, col) for f in gb[key]])
+            lo, hi = (max(ca[0][0], cb[0][0]), min(ca[-1][0], cb[-1][0])) if ca and cb else (1, 0)
+            if hi <= lo:
+                line.append(f"{col}: no common density range")
+                continue
+            d = sorted(abs(at(cb, x) / at(ca, x) - 1) for x in (lo + (hi - lo) * (k + 0.5) / 10 for k in range(10)))
+            worst = max(worst, d[-1])
+            line.append(f"{col}: rho {lo:.4f}..{hi:.4f}, |B/A - 1| median {100 * 0.5 * (d[4] + d[5]):.2f} %, max {100 * d[-1]:.2f} %")
+        print("  ".join(line))
+    print(f"largest |B/A - 1|: {100 * worst:.2f} %")
+
+
 def main():
-    if len(sys.argv) != 4:
+    args = [x for x in sys.argv[1:] if x != "--seed-mean"]
+    if len(args) != 3:
         sys.exit(__doc__)
-    a, b, path = sys.argv[1:]
+    a, b, path = args
+    if "--seed-mean" in sys.argv:
+        return main_seed_mean(a, b, path)
     worst = 0.0
     for name in sorted(os.listdir(b)):
         if not (name.startswith(f"moduli-{path}-") and name.endswith(".csv")):
