@@ -63,14 +63,84 @@ pub struct AtomisticOut {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub material_card: Option<String>,
     pub figures: Vec<FigureRef>,
+    /// The material constants the DEM takes from this MD study (issue 15, item 5): those of the
+    /// study's card whose source is the MD (`md`) or derived from it; the rest stay the case
+    /// card's. Empty when MD did not run.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub md_constants: Vec<MdConstant>,
+}
+
+/// One material constant of the DEM taken from the MD study's card.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MdConstant {
+    /// The card's property name (`youngs_modulus`, `poisson_ratio`, `surface_energy`,
+    /// `dihedral_angle`, `atomic_volume`, `lattice_constant`).
+    pub name: String,
+    pub quantity: Quantity,
+}
+
+/// The card properties the DEM reads that the MD study can give.
+pub const MD_PROPERTIES: [&str; 6] =
+    ["youngs_modulus", "poisson_ratio", "surface_energy", "dihedral_angle", "atomic_volume", "lattice_constant"];
+
+/// The card's property of that name, and its dimension.
+fn property<'a>(card: &'a mut MaterialCard, name: &str) -> Option<(&'a mut Quantity, Dimension)> {
+    let p = &mut card.properties;
+    Some(match name {
+        "youngs_modulus" => (&mut p.youngs_modulus, Dimension::Pressure),
+        "poisson_ratio" => (&mut p.poisson_ratio, Dimension::Dimensionless),
+        "surface_energy" => (&mut p.surface_energy, Dimension::ArealEnergy),
+        "dihedral_angle" => (&mut p.dihedral_angle, Dimension::Angle),
+        "atomic_volume" => (&mut p.atomic_volume, Dimension::Volume),
+        "lattice_constant" => (&mut p.lattice_constant, Dimension::Length),
+        _ => return None,
+    })
+}
+
+/// The constants of an MD study's card that came from the MD (source `md`, or `derived` with a
+/// reference to the study), in [`MD_PROPERTIES`] order.
+pub fn md_constants(md_card: &MaterialCard) -> Vec<MdConstant> {
+    let mut c = md_card.clone();
+    MD_PROPERTIES
+        .iter()
+        .filter_map(|&name| {
+            let q = property(&mut c, name)?.0.clone();
+            let from_md = q.source == SourceKind::Md || (q.source == SourceKind::Derived && q.reference.contains("sinterscale md"));
+            from_md.then(|| MdConstant { name: name.to_string(), quantity: q })
+        })
+        .collect()
+}
+
+/// One line saying which of the DEM's constants come from the MD study and which from the card.
+pub fn constants_line(md: &[MdConstant], md_run: bool) -> String {
+    let from_md: Vec<&str> = md.iter().map(|c| c.name.as_str()).collect();
+    let rest: Vec<&str> = MD_PROPERTIES.iter().copied().filter(|n| !from_md.contains(n)).collect();
+    if !md_run {
+        return format!("DEM material constants: all from the material card ({}), MD did not run", rest.join(", "));
+    }
+    format!(
+        "DEM material constants from this MD study: {}; from the material card: {}",
+        if from_md.is_empty() { "none".to_string() } else { from_md.join(", ") },
+        if rest.is_empty() { "none".to_string() } else { rest.join(", ") }
+    )
 }
 
 impl AtomisticOut {
     /// The material card the DEM starts with: `base` with its grain-boundary diffusivity set to
-    /// this stage's choice (and its source).
+    /// this stage's choice (and its source), and the constants the MD study gave.
     pub fn dem_card(&self, base: &MaterialCard) -> MaterialCard {
         let s = &self.dem_start;
         let mut c = base.clone();
+        for m in &self.md_constants {
+            if let Some((q, dim)) = property(&mut c, &m.name) {
+                // built anew: the SI value is not serialised, and a reused stage reads this back
+                let x = &m.quantity;
+                if dim.factor_to_si(&x.unit).is_some() {
+                    *q = Quantity::new(x.value, &x.unit, dim, x.source, x.reference.clone());
+                    q.uncertainty = x.uncertainty;
+                }
+            }
+        }
         c.gb_diffusion = DiffusionCard {
             boundary: "dem start".into(),
             d0: Quantity::new(s.d0_m2_s, "m2/s", Dimension::Diffusivity, s.source, s.reference.clone()),
@@ -203,7 +273,12 @@ impl Stage for Atomistic {
             }
         };
         let plot = summary.plot.as_ref().map(|p| p[0].strip_prefix(dir).unwrap_or(&p[0]).display().to_string());
+        let md_constants = md_constants(&MaterialCard::from_file(&summary.card)?);
+        let line = constants_line(&md_constants, true);
+        say(&format!("  {line}"));
+        let lines = format!("{lines}{line}\n");
         Ok(AtomisticOut {
+            md_constants,
             text: lines,
             md_run: true,
             source: dem_start.source,
@@ -247,7 +322,9 @@ fn from_card(card: &MaterialCard, temps: &[f64], dir: &Path) -> Result<Atomistic
     let fig = arrhenius::figure("Grain-boundary diffusion in B2 NiAl", &data, &[], true, (tmin - 25.0, tmax + 25.0));
     fig.save(&dir.join("arrhenius"))?;
     card.write(&dir.join("material.toml"))?;
+    text.push_str(&format!("{}\n", constants_line(&[], false)));
     Ok(AtomisticOut {
+        md_constants: Vec::new(),
         text,
         md_run: false,
         source: SourceKind::Paper,
@@ -278,6 +355,7 @@ mod tests {
             card: None,
             material_card: None,
             figures: vec![],
+            md_constants: vec![],
         };
         let card = out.dem_card(&base);
         assert_eq!(card.gb_diffusion.law(), start.law());
@@ -286,6 +364,56 @@ mod tests {
         // the output reads back from its JSON (a reused stage)
         let back: AtomisticOut = serde_json::from_value(serde_json::to_value(&out).unwrap()).unwrap();
         assert_eq!(back.dem_start, start);
+    }
+
+    /// An MD study's card with E, ν, γ_s and Ψ from its static properties (source md, and Ψ
+    /// derived from the study) hands exactly those to the DEM's card, with their sources; the
+    /// literature values it did not compute stay the base card's, and the line says which.
+    #[test]
+    fn the_dem_card_takes_the_constants_the_md_gave() {
+        let base = MaterialCard::builtin("NiAl").unwrap();
+        let mut md = base.clone();
+        let q = |v: f64, unit: &str, dim: Dimension, src: SourceKind| {
+            Quantity::new(v, unit, dim, src, "sinterscale md diffusion study.toml (test)".to_string())
+        };
+        md.properties.youngs_modulus = q(175.5, "GPa", Dimension::Pressure, SourceKind::Md);
+        md.properties.poisson_ratio = q(0.3, "1", Dimension::Dimensionless, SourceKind::Md);
+        md.properties.dihedral_angle = q(131.0, "deg", Dimension::Angle, SourceKind::Derived);
+        // a derived value that is not the study's (the built-in Ω = a³/2) is not taken as MD
+        md.properties.atomic_volume.reference = "Ω = a³/2 with the 0 K lattice constant".into();
+        let got = md_constants(&md);
+        let names: Vec<&str> = got.iter().map(|c| c.name.as_str()).collect();
+        // the built-in card's lattice constant is an MD value (LAMMPS relaxation) too
+        assert_eq!(names, ["youngs_modulus", "poisson_ratio", "dihedral_angle", "lattice_constant"]);
+        let start = DemStart { d0_m2_s: 3.7e-6, q_kj_mol: 187.25, source: SourceKind::Md, reference: "this study".into() };
+        let out = AtomisticOut {
+            text: String::new(),
+            md_run: true,
+            source: SourceKind::Md,
+            dem_start: start,
+            fits: Fits::Card(vec![]),
+            card: None,
+            material_card: None,
+            figures: vec![],
+            md_constants: got.clone(),
+        };
+        let card = out.dem_card(&base);
+        assert_eq!(card.properties.youngs_modulus.si, 175.5e9);
+        assert_eq!(card.properties.poisson_ratio.si, 0.3);
+        assert!((card.properties.dihedral_angle.si - 131f64.to_radians()).abs() < 1e-12);
+        assert_eq!(card.properties.dihedral_angle.source, SourceKind::Derived);
+        assert_eq!(card.properties.surface_energy, base.properties.surface_energy);
+        assert_eq!(card.properties.atomic_volume, base.properties.atomic_volume);
+        let line = constants_line(&got, true);
+        assert!(
+            line.contains("from this MD study: youngs_modulus, poisson_ratio, dihedral_angle")
+                && line.contains("from the material card: surface_energy, atomic_volume"),
+            "{line}"
+        );
+        // a reused stage reads its output back from JSON, without the SI values: its DEM card
+        // is the same
+        let back: AtomisticOut = serde_json::from_value(serde_json::to_value(&out).unwrap()).unwrap();
+        assert_eq!(back.dem_card(&base).properties, card.properties);
     }
 
     /// Without MD, the DEM starts from the card's MD average; a card without one is an error

@@ -77,7 +77,7 @@ impl Stage for Calibration {
         let c = env.case;
         let law = card.gb_diffusion.law();
         Ok(
-            json!({"sinter": c.dem.text, "start": {"d0": law.d0_m2_s, "q": law.q_j_mol}, "cal": c.config.calibration, "seed": c.config.case.seed}),
+            json!({"sinter": c.dem.text, "start": {"d0": law.d0_m2_s, "q": law.q_j_mol}, "cal": c.config.calibration, "seed": c.config.case.seed, "constants": crate::pipeline::dem_constants(card)}),
         )
     }
 
@@ -90,9 +90,9 @@ impl Stage for Calibration {
         let start = card.gb_diffusion.law();
         let (curve, label) = match &case.measured {
             Some(p) => (Curve::read_csv(p)?, format!("measured curve {}", p.display())),
-            None => synthetic_curve(env, dir)?,
+            None => synthetic_curve(env, card, dir)?,
         };
-        let mut setup = case.dem.setup_inner(dir, "sinter.toml", &dir.join("press"), 0)?;
+        let mut setup = case.dem.setup_card(card, dir, "sinter.toml", &dir.join("press"), 0, true)?;
         setup.law.params.material.gb_diffusion = start;
         let k = case.calibration_specimens();
         let base_seed = case.dem.config.particles.seed;
@@ -102,7 +102,7 @@ impl Stage for Calibration {
             let s = if j == 0 {
                 setup.clone()
             } else {
-                case.dem.setup_inner(dir, &format!("sinter-specimen-{j}.toml"), &dir.join(format!("press-{j}")), 1000 * j)?
+                case.dem.setup_card(card, dir, &format!("sinter-specimen-{j}.toml"), &dir.join(format!("press-{j}")), 1000 * j, true)?
             };
             let pressed = pool.install(|| hot_press::press_stage(&s, &mut |_m: &str| {}))?;
             specimens.push(Specimen { seed: base_seed + 1000 * j, pressed });
@@ -130,8 +130,9 @@ impl Stage for Calibration {
             f.add(Series::new(format!("specimen {} at that D0b", j + 2), minutes(c), Style::Dashed));
         }
         f.save(&dir.join("calibration"))?;
-        // The calibrated card: the case's card with the fitted D0b and the Q the fit was made with.
-        let mut c = case.card.clone();
+        // The calibrated card: the stage's card (the case's, with the constants the MD gave) with
+        // the fitted D0b and the Q the fit was made with.
+        let mut c = card.clone();
         c.gb_diffusion.d0 = Quantity::new(
             result.d0_m2_s,
             "m2/s",
@@ -176,8 +177,8 @@ impl Stage for Calibration {
 }
 
 /// The synthetic curve (see the module doc), written as `measured-synthetic.csv`.
-fn synthetic_curve(env: &Env, dir: &Path) -> Result<(Curve, String)> {
-    let mut s = env.case.dem.setup_inner(dir, "synthetic-sinter.toml", &dir.join("synthetic"), 1)?;
+fn synthetic_curve(env: &Env, card: &MaterialCard, dir: &Path) -> Result<(Curve, String)> {
+    let mut s = env.case.dem.setup_card(card, dir, "synthetic-sinter.toml", &dir.join("synthetic"), 1, true)?;
     s.law.params.material.gb_diffusion = PAPER_CALIBRATED;
     (env.say)("calibration: making the synthetic measured curve (DEM at D0b = 9e-5 m²/s, Q = 213 kJ/mol, another packing, 0.5 % noise)");
     let sum = env.pool.install(|| hot_press::run(&s, &mut |_m: &str| {}))?;

@@ -186,20 +186,51 @@ impl DemSpecimen {
     /// A copy of the config writing into `out_dir`, with the packing seed moved by `seed_offset`,
     /// recorded as `dir/name` (the record is the config the run is checked and run with).
     pub fn setup(&self, dir: &Path, name: &str, out_dir: &Path, seed_offset: u64) -> Result<SinterSetup> {
-        self.setup_with(dir, name, out_dir, seed_offset, false)
+        self.setup_with(dir, name, out_dir, seed_offset, false, None)
+    }
+
+    /// [`Self::setup`] with the material from `card` (the chain's card, with the constants the
+    /// atomistic stage gave, issue 15 item 5): written beside the record as `NAME-material.toml`
+    /// and named in its `material.card`. Values the config sets itself (`material.youngs_modulus_pa`…)
+    /// still win.
+    pub fn setup_card(
+        &self,
+        card: &MaterialCard,
+        dir: &Path,
+        name: &str,
+        out_dir: &Path,
+        seed_offset: u64,
+        inner: bool,
+    ) -> Result<SinterSetup> {
+        self.setup_with(dir, name, out_dir, seed_offset, inner, Some(card))
     }
 
     /// [`Self::setup`] for a stage's many inner runs (calibration, moduli): unless the config
     /// sets `vtk_every_s`, VTK frames only at the start of heating, the start of the hold and the
     /// end (50 frames for each of 20 runs would be most of a run directory).
     pub fn setup_inner(&self, dir: &Path, name: &str, out_dir: &Path, seed_offset: u64) -> Result<SinterSetup> {
-        self.setup_with(dir, name, out_dir, seed_offset, true)
+        self.setup_with(dir, name, out_dir, seed_offset, true, None)
     }
 
-    fn setup_with(&self, dir: &Path, name: &str, out_dir: &Path, seed_offset: u64, inner: bool) -> Result<SinterSetup> {
+    fn setup_with(
+        &self,
+        dir: &Path,
+        name: &str,
+        out_dir: &Path,
+        seed_offset: u64,
+        inner: bool,
+        card: Option<&MaterialCard>,
+    ) -> Result<SinterSetup> {
         let mut cfg = self.config.clone();
         if inner {
             cfg.sinter.get_or_insert_with(Default::default).vtk_every_s.get_or_insert(0.0);
+        }
+        if let Some(card) = card {
+            let stem = Path::new(name).file_stem().map_or("sinter".into(), |s| s.to_string_lossy().into_owned());
+            let file = dir.join(format!("{stem}-material.toml"));
+            card.write(&file)?;
+            let file = std::fs::canonicalize(&file).with_context(|| file.display().to_string())?;
+            cfg.material.card = file.display().to_string();
         }
         cfg.output.dir = out_dir.to_path_buf();
         cfg.particles.seed += seed_offset;
@@ -435,6 +466,8 @@ fn load_config(path: Option<&Path>) -> Result<(ChainConfig, String)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use sinterscale_core::material::{Quantity, SourceKind};
+    use sinterscale_core::units::Dimension;
 
     /// The case and the DEM config it names are checked before any stage runs; a relative file
     /// in the DEM config is taken from the DEM config's directory, wherever a stage records it.
@@ -460,6 +493,19 @@ mod tests {
         let s = c.dem.setup(d.path(), "record.toml", &d.path().join("out"), 0).unwrap();
         assert_eq!(s.press.packing.len(), 2);
         assert!(d.path().join("record.toml").exists());
+        // with a card (the chain's, carrying what the MD gave): the DEM runs with its constants
+        let mut card = c.card.clone();
+        let q = |v: f64, unit: &str, dim| Quantity::new(v, unit, dim, SourceKind::Md, "test");
+        card.properties.youngs_modulus = q(150.0, "GPa", Dimension::Pressure);
+        card.properties.surface_energy = q(1.7, "J/m2", Dimension::ArealEnergy);
+        card.properties.dihedral_angle = q(130.0, "deg", Dimension::Angle);
+        card.properties.atomic_volume = q(12.0, "Å3", Dimension::Volume);
+        let s = c.dem.setup_card(&card, d.path(), "record-card.toml", &d.path().join("out2"), 0, false).unwrap();
+        let m = &s.law.params.material;
+        assert_eq!((m.surface_energy, m.dihedral_angle), (1.7, 130f64.to_radians()));
+        assert!((m.atomic_volume / 12.0e-30 - 1.0).abs() < 1e-15, "Ω {}", m.atomic_volume);
+        assert_eq!(s.press.material.youngs_modulus, 150e9);
+        assert!(d.path().join("record-card-material.toml").exists());
     }
 
     #[test]

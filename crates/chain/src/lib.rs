@@ -103,7 +103,7 @@ pub fn run(case: &Case, opts: &Options, say: &(dyn Fn(&str) + Sync)) -> Result<O
     // The stages, in order; each passes the material card (or its output) to the next.
     let atomistic = pipe.run::<atomistic::Atomistic>(&env, &())?;
     let card = atomistic.dem_card(&case.card);
-    let _pressing = pipe.run::<pressing::Pressing>(&env, &())?;
+    let _pressing = pipe.run::<pressing::Pressing>(&env, &card)?;
     let sintering = pipe.run::<sintering::Sintering>(&env, &card)?;
     let calibration = pipe.run::<calibration::Calibration>(&env, &card)?;
     let calibrated = calibration.card(&pipe.stage_dir(calibration::Calibration::NAME))?;

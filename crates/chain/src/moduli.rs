@@ -96,13 +96,15 @@ impl Stage for Moduli {
         let c = env.case;
         let law = card.gb_diffusion.law();
         let rve = (c.moduli_source() == TableSource::Rve).then(|| c.moduli_rve());
-        Ok(json!({"sinter": c.dem.text, "d0": law.d0_m2_s, "q": law.q_j_mol, "p": c.moduli_pressures(), "w": c.moduli_window_s(),
-                  "rve": rve.map(|r| json!({"n": r.particles, "seeds": r.seeds, "mu": r.packing_friction}))}))
+        Ok(
+            json!({"sinter": c.dem.text, "d0": law.d0_m2_s, "q": law.q_j_mol, "p": c.moduli_pressures(), "w": c.moduli_window_s(), "constants": crate::pipeline::dem_constants(card),
+                  "rve": rve.map(|r| json!({"n": r.particles, "seeds": r.seeds, "mu": r.packing_friction}))}),
+        )
     }
 
     fn run(env: &Env, card: &MaterialCard, dir: &Path) -> Result<ModuliOut> {
         let case = env.case;
-        let mut s = case.dem.setup_inner(dir, "sinter.toml", &dir.join("runs"), 0)?;
+        let mut s = case.dem.setup_card(card, dir, "sinter.toml", &dir.join("runs"), 0, true)?;
         s.law.params.material.gb_diffusion = card.gb_diffusion.law();
         s.sweep = case.moduli_pressures();
         // The end of heating (from 150 K below the hold) joins the hold, normalised to the hold

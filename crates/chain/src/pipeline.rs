@@ -304,6 +304,22 @@ pub(crate) fn beside(path: &Path, dir: &Path) -> String {
     path.display().to_string()
 }
 
+/// The material constants a DEM stage runs with (SI), for the stages' settings: a change of
+/// them (another MD study's E, ν, γ_s, Ψ, Ω) reruns the stages.
+pub fn dem_constants(card: &sinterscale_core::material::MaterialCard) -> serde_json::Value {
+    let p = &card.properties;
+    serde_json::json!([
+        p.youngs_modulus.si,
+        p.poisson_ratio.si,
+        p.surface_energy.si,
+        p.dihedral_angle.si,
+        p.atomic_volume.si,
+        p.gb_width.si,
+        p.thermal_expansion.si,
+        p.theoretical_density.si
+    ])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -6,6 +6,7 @@ use crate::Env;
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
+use sinterscale_core::material::MaterialCard;
 use sinterscale_dem::process::hot_press;
 use std::path::Path;
 
@@ -28,15 +29,16 @@ pub struct Pressing;
 impl Stage for Pressing {
     const NAME: &'static str = "pressing";
     type Env<'a> = Env<'a>;
-    type Input<'a> = ();
+    /// The material card the DEM starts with (its E and ν press the powder).
+    type Input<'a> = MaterialCard;
     type Output = PressingOut;
 
-    fn settings(env: &Env, _: &()) -> Result<Value> {
-        Ok(json!({"sinter": env.case.dem.text}))
+    fn settings(env: &Env, card: &MaterialCard) -> Result<Value> {
+        Ok(json!({"sinter": env.case.dem.text, "constants": crate::pipeline::dem_constants(card)}))
     }
 
-    fn run(env: &Env, _: &(), dir: &Path) -> Result<PressingOut> {
-        let s = env.case.dem.setup(dir, "sinter.toml", dir, 0)?;
+    fn run(env: &Env, card: &MaterialCard, dir: &Path) -> Result<PressingOut> {
+        let s = env.case.dem.setup_card(card, dir, "sinter.toml", dir, 0, false)?;
         let p = env.pool.install(|| hot_press::press_stage(&s, &mut |m: &str| (env.say)(&format!("  {m}"))))?;
         let g = &p.green;
         let ratio = if g.axial_stress_pa != 0.0 { g.wall_stress_pa / g.axial_stress_pa } else { f64::NAN };

@@ -28,11 +28,13 @@ impl Stage for Sintering {
 
     fn settings(env: &Env, card: &MaterialCard) -> Result<Value> {
         let law = card.gb_diffusion.law();
-        Ok(json!({"sinter": env.case.dem.text, "start": {"d0": law.d0_m2_s, "q": law.q_j_mol}}))
+        Ok(
+            json!({"sinter": env.case.dem.text, "start": {"d0": law.d0_m2_s, "q": law.q_j_mol}, "constants": crate::pipeline::dem_constants(card)}),
+        )
     }
 
     fn run(env: &Env, card: &MaterialCard, dir: &Path) -> Result<SinteringOut> {
-        let mut s = env.case.dem.setup(dir, "sinter.toml", dir, 0)?;
+        let mut s = env.case.dem.setup_card(card, dir, "sinter.toml", dir, 0, false)?;
         let law = card.gb_diffusion.law();
         s.law.params.material.gb_diffusion = law;
         let sum = env.pool.install(|| hot_press::run(&s, &mut |m: &str| (env.say)(&format!("  {m}"))))?;

@@ -298,15 +298,6 @@ pub(super) fn finish(
         card.properties.gb_width =
             Quantity::new(cfg.analysis.slab_width_nm, "nm", Dimension::Length, SourceKind::Md, run_ref("the MSD slab width δ"));
     }
-    let card_path = out.join(format!("{}-md.toml", card.name));
-    card.write(&card_path)?;
-    MaterialCard::from_file(&card_path)?;
-    for f in &fits {
-        progress(&format!(
-            "fit {} {} {}: D0 = {:.3e} ± {:.1e} m²/s, Q = {:.1} ± {:.1} kJ/mol ({} points)",
-            f.system, f.species, f.region, f.d0_m2_s, f.d0_se_m2_s, f.q_kj_mol, f.q_se_kj_mol, f.points
-        ));
-    }
     let lattice_vs_t: Vec<[f64; 3]> = runs
         .iter()
         .filter(|r| r.system.trim().eq_ignore_ascii_case("bulk"))
@@ -323,6 +314,30 @@ pub(super) fn finish(
     } else {
         None
     };
+    // Ω at the highest temperature of the study's bulk NPT runs (the sintering temperature where
+    // the study includes it: 1673 K for the paper's): the DEM's D_eff = D δ Ω/(k_B T) wants Ω there,
+    // not at 0 K (issue 15, item 5)
+    if let Some(hot) = lattice_vs_t.iter().max_by(|a, b| a[0].total_cmp(&b[0])) {
+        card.properties.atomic_volume = Quantity::new(
+            hot[2],
+            "Å3",
+            Dimension::Volume,
+            SourceKind::Md,
+            run_ref(&format!(
+                "Ω = a³/2 with a = {:.5} Å from the bulk NPT mean box at {:.0} K, the study's highest temperature",
+                hot[1], hot[0]
+            )),
+        );
+    }
+    let card_path = out.join(format!("{}-md.toml", card.name));
+    card.write(&card_path)?;
+    MaterialCard::from_file(&card_path)?;
+    for f in &fits {
+        progress(&format!(
+            "fit {} {} {}: D0 = {:.3e} ± {:.1e} m²/s, Q = {:.1} ± {:.1} kJ/mol ({} points)",
+            f.system, f.species, f.region, f.d0_m2_s, f.d0_se_m2_s, f.q_kj_mol, f.q_se_kj_mol, f.points
+        ));
+    }
     for r in &lattice_vs_t {
         progress(&format!("bulk NPT {} K: a = {:.5} Å, Ω = {:.4} Å³", r[0], r[1], r[2]));
     }
