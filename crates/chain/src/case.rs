@@ -191,7 +191,7 @@ impl DemSpecimen {
 
     /// [`Self::setup`] with the material from `card` (the chain's card, with the constants the
     /// atomistic stage gave, issue 15 item 5): written beside the record as `NAME-material.toml`
-    /// and named in its `material.card`. Values the config sets itself (`material.youngs_modulus_pa`…)
+    /// and named in its `material.card`, relative (a card path is read from the config's directory). Values the config sets itself (`material.youngs_modulus_pa`…)
     /// still win.
     pub fn setup_card(
         &self,
@@ -229,8 +229,9 @@ impl DemSpecimen {
             let stem = Path::new(name).file_stem().map_or("sinter".into(), |s| s.to_string_lossy().into_owned());
             let file = dir.join(format!("{stem}-material.toml"));
             card.write(&file)?;
-            let file = std::fs::canonicalize(&file).with_context(|| file.display().to_string())?;
-            cfg.material.card = file.display().to_string();
+            // named relative to the record, which lies beside it: the stage directory is renamed
+            // from NN-stage.partial when the stage ends, and the record must still find its card
+            cfg.material.card = format!("{stem}-material.toml");
         }
         cfg.output.dir = out_dir.to_path_buf();
         cfg.particles.seed += seed_offset;
@@ -500,12 +501,17 @@ mod tests {
         card.properties.surface_energy = q(1.7, "J/m2", Dimension::ArealEnergy);
         card.properties.dihedral_angle = q(130.0, "deg", Dimension::Angle);
         card.properties.atomic_volume = q(12.0, "Å3", Dimension::Volume);
-        let s = c.dem.setup_card(&card, d.path(), "record-card.toml", &d.path().join("out2"), 0, false).unwrap();
+        let stage = d.path().join("03-stage.partial");
+        std::fs::create_dir_all(&stage).unwrap();
+        let s = c.dem.setup_card(&card, &stage, "record-card.toml", &d.path().join("out2"), 0, false).unwrap();
         let m = &s.law.params.material;
         assert_eq!((m.surface_energy, m.dihedral_angle), (1.7, 130f64.to_radians()));
         assert!((m.atomic_volume / 12.0e-30 - 1.0).abs() < 1e-15, "Ω {}", m.atomic_volume);
         assert_eq!(s.press.material.youngs_modulus, 150e9);
-        assert!(d.path().join("record-card-material.toml").exists());
+        // the stage directory is renamed when the stage ends: its record still finds its card
+        std::fs::rename(&stage, d.path().join("03-stage")).unwrap();
+        let again = hot_press::load(&d.path().join("03-stage/record-card.toml")).unwrap();
+        assert_eq!(again.law.params.material.surface_energy, 1.7);
     }
 
     #[test]

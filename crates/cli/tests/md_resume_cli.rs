@@ -210,3 +210,33 @@ fn a_killed_diffusion_study_resumes_to_the_uninterrupted_outputs() {
     };
     assert_eq!(json(a.path()), json(b.path()), "summary.json differs beyond wall times");
 }
+
+/// The study's card carries Ω at its highest bulk NPT temperature (issue 15, item 5), not a³/2
+/// at 0 K: the value of the summary's lattice at that temperature, with its source `md`, and
+/// larger than the 0 K one by the thermal expansion (EAM2009 from 0 to 1673 K: a few % in
+/// volume; a 128-atom box after 0.4 ps of NPT is within a fraction of that).
+#[test]
+fn the_studys_card_has_the_atomic_volume_at_its_hottest_bulk_run() {
+    if shared().is_none() {
+        return;
+    }
+    let d = tempfile::tempdir().unwrap();
+    let study = "output = \"out\"\nsystems = [\"bulk\"]\ntemperatures_k = [1373, 1673]\nstatic_properties = false\n\
+                 [md]\nequilibration_ps = 0.4\nproduction_ps = 0.4\nsample_every_ps = 0.02\n\
+                 [bulk]\ncells = [4, 4, 4]\nvacancies = 1\n[analysis]\nblocks = 2\norigin_every_ps = 0.04\nwindow_ps = [0.05, 0.1]\n";
+    std::fs::write(d.path().join("study.toml"), study).unwrap();
+    let (code, _, err) = sinter(&["md", "diffusion", "study.toml", "--threads", "1"], d.path(), &[]);
+    assert_eq!(code, Some(0), "{err}");
+    let sum: serde_json::Value = serde_json::from_str(&read(d.path(), "summary.json")).unwrap();
+    let rows = sum["lattice_vs_t"].as_array().unwrap();
+    let hot = rows.iter().max_by(|a, b| a[0].as_f64().unwrap().total_cmp(&b[0].as_f64().unwrap())).unwrap();
+    assert_eq!(hot[0].as_f64().unwrap(), 1673.0);
+    let card = sinterscale_core::material::MaterialCard::from_file(&d.path().join("out/NiAl-md.toml")).unwrap();
+    let omega = &card.properties.atomic_volume;
+    assert_eq!(omega.source, sinterscale_core::material::SourceKind::Md);
+    assert!(omega.reference.contains("1673 K"), "{}", omega.reference);
+    assert!((omega.value / hot[2].as_f64().unwrap() - 1.0).abs() < 1e-12, "{} vs {}", omega.value, hot[2]);
+    let a0 = sum["a0_a"].as_f64().unwrap();
+    let omega_0k = a0.powi(3) / 2.0;
+    assert!(omega.value > 1.01 * omega_0k, "Ω {} Å³ at 1673 K against {omega_0k} Å³ at 0 K", omega.value);
+}

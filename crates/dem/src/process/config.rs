@@ -8,6 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 use sinterscale_core::config::load_toml;
+use sinterscale_core::material::MaterialCard;
 use sinterscale_core::InputError;
 use std::path::{Path, PathBuf};
 
@@ -38,10 +39,29 @@ pub struct DieConfig {
     pub sinter: Option<SinterSection>,
 }
 
+impl MaterialSection {
+    /// The card: a built-in name, else a file relative to the config's directory (where a config
+    /// written into a run directory keeps its card beside it), else as given (relative to the
+    /// working directory, as before).
+    pub fn load_card(&self, config: &Path) -> Result<MaterialCard, InputError> {
+        if let Some(c) = MaterialCard::builtin(&self.card) {
+            return Ok(c);
+        }
+        let p = Path::new(&self.card);
+        if p.is_relative() {
+            if let Some(beside) = config.parent().map(|d| d.join(p)).filter(|q| q.exists()) {
+                return MaterialCard::from_file(&beside);
+            }
+        }
+        MaterialCard::load(&self.card)
+    }
+}
+
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialSection {
-    /// A built-in card name or a card file.
+    /// A built-in card name or a card file (relative to this config's directory, or to the
+    /// working directory).
     #[serde(default = "default_card")]
     pub card: String,
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -40,7 +40,6 @@ use crate::engine::walls::{PunchControl, Schedule};
 use crate::laws::sintering::{SinterMaterial, SinterParams, SinteringLaw};
 use sinterscale_core::arrhenius::Arrhenius;
 use sinterscale_core::config::Checker;
-use sinterscale_core::material::MaterialCard;
 use sinterscale_core::InputError;
 use std::path::Path;
 
@@ -99,7 +98,7 @@ pub const DEFAULT_FRAMES: f64 = 50.0;
 pub fn setup(cfg: DieConfig, path: &Path) -> Result<SinterSetup, InputError> {
     let c = Checker::new(path);
     let s = cfg.sinter.clone().unwrap_or_default();
-    let card = MaterialCard::load(&cfg.material.card).map_err(|e| c.invalid("material.card", e.to_string()))?;
+    let card = cfg.material.load_card(path).map_err(|e| c.invalid("material.card", e.to_string()))?;
     let press = press::setup_cold(&cfg, path)?;
     let pr = &card.properties;
     let law_d = card.gb_diffusion.law();

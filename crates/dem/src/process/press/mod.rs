@@ -19,7 +19,6 @@ use glam::DVec3;
 use sinterscale_core::checkpoint::ConfigHash;
 use sinterscale_core::config::Checker;
 use sinterscale_core::io::Table;
-use sinterscale_core::material::MaterialCard;
 use sinterscale_core::InputError;
 use std::path::{Path, PathBuf};
 
@@ -77,7 +76,7 @@ pub fn setup_cold(cfg: &DieConfig, path: &Path) -> Result<PressSetup, InputError
     if cfg.format_version != FORMAT_VERSION {
         return Err(c.invalid("format_version", format!("{} is not supported; expected {FORMAT_VERSION}", cfg.format_version)));
     }
-    let card = MaterialCard::load(&cfg.material.card).map_err(|e| c.invalid("material.card", e.to_string()))?;
+    let card = cfg.material.load_card(path).map_err(|e| c.invalid("material.card", e.to_string()))?;
     let m = &cfg.material;
     let material = ElasticMaterial {
         youngs_modulus: c.positive("material.youngs_modulus_pa", m.youngs_modulus_pa.unwrap_or(card.properties.youngs_modulus.si))?,
