@@ -296,11 +296,17 @@ pub fn run_samples(s: &RveSetup, csv: &Path, opts: &RveStudyOptions, not_before:
     // ρ ≈ 0.90 at 30 MPa hydrostatic)
     let t = Table::read_csv(csv, &rve::COLUMNS, &[])?;
     let (ke, ub) = (t.column("kinetic_to_elastic_energy").expect("column"), t.column("unbalanced_force_ratio").expect("column"));
-    let bad = (0..series.time_s.len()).find(|&k| {
+    // a departure is two rows in a row above a limit: one row just over it (measured: 0.0101 in a
+    // 300-sphere cell that stays under it before and after) is a burst, not the cell leaving the
+    // quasi-static state (which, before the tangential fix, jumped to ~2 and stayed); such rows
+    // still count in the windows' reported maxima
+    let off = |k: usize| {
         series.time_s[k] >= t_from - 1e-9
             && series.time_s[k] <= h1 + 1e-9
             && !(ke[k] < KINETIC_TO_ELASTIC_LIMIT && ub[k] < UNBALANCED_LIMIT)
-    });
+    };
+    let n = series.time_s.len();
+    let bad = (0..n).find(|&k| off(k) && (k + 1 >= n || series.time_s[k + 1] > h1 + 1e-9 || off(k + 1)));
     let (t_to, cut) = match bad {
         Some(k) if k > 0 => (series.time_s[k - 1].max(t_from), Some((series.time_s[k], series.relative_density[k]))),
         Some(k) => (t_from, Some((series.time_s[k], series.relative_density[k]))),

@@ -56,8 +56,15 @@ fn rve_study_writes_the_table_and_the_spreads() {
     for r in runs.iter().filter(|r| r["path"] != "free") {
         assert!(r["samples"].as_u64().unwrap() >= 3, "{}: {}", r["name"], v["text"]);
     }
+    // a cut run is not quasi-static; an uncut one may still have had single rows over a limit
+    // (a departure that ends the stretch is two rows in a row), reported in its maxima
     for r in runs {
-        assert_eq!(r["quasi_static"].as_bool().unwrap(), r["cut_at"].is_null(), "{}", r["name"]);
+        let over =
+            r["max_kinetic_to_elastic_in_windows"].as_f64().unwrap() >= 0.05 || r["max_unbalanced_in_windows"].as_f64().unwrap() >= 0.01;
+        assert_eq!(r["quasi_static"].as_bool().unwrap(), !over, "{}", r["name"]);
+        if !r["cut_at"].is_null() {
+            assert!(over, "{}", r["name"]);
+        }
     }
     // the collapse of the die path across its two pressures: a spread is a ratio
     // (max − min)/geometric mean, between 0 and 2
