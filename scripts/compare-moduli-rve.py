@@ -11,6 +11,11 @@ geometric mean of η at equal density over the seeds' common range; each study m
 seeds): the size check with the seeds' scatter averaged out (docs/rve.md),
 
     python3 scripts/compare-moduli-rve.py runs/moduli-rve-die runs/moduli-rve-4000 die --seed-mean
+
+PATH `MPa` compares the die specimen's studies instead (`sinter moduli` without [rve]: its
+moduli-<P>MPa.csv), e.g. the die specimen's halving check (docs/dem.md):
+
+    python3 scripts/compare-moduli-rve.py runs/moduli runs/moduli-half-mass MPa
 """
 import csv
 import math
@@ -43,6 +48,16 @@ def seed_mean(curves):
         return []
     xs = [lo + (hi - lo) * k / 39 for k in range(40)]
     return [(x, math.exp(sum(math.log(at(c, x)) for c in curves) / len(curves))) for x in xs]
+
+
+def is_run(name, path):
+    """A moduli CSV of the run kind PATH: moduli-PATH-*.csv (RVE), or moduli-<P>MPa.csv (die, PATH `MPa`)."""
+    if not name.endswith(".csv"):
+        return False
+    if path == "MPa":
+        p = name[len("moduli-") : -len("MPa.csv")]
+        return name.startswith("moduli-") and name.endswith("MPa.csv") and p.replace(".", "", 1).isdigit()
+    return name.startswith(f"moduli-{path}-")
 
 
 def groups(d, path):
@@ -82,7 +97,7 @@ def main():
         return main_seed_mean(a, b, path)
     worst = 0.0
     for name in sorted(os.listdir(b)):
-        if not (name.startswith(f"moduli-{path}-") and name.endswith(".csv")):
+        if not is_run(name, path):
             continue
         if not os.path.exists(os.path.join(a, name)):
             continue

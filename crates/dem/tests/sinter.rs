@@ -273,6 +273,9 @@ fn config_errors_name_file_and_key() {
     check("pressure_pa = -1e6", &["sinter.pressure_pa"]);
     check("temperature_schedule = [[0, 1000], [60, 1673]]", &["sinter.temperature_schedule"]);
     check("pressures_pa = []", &["sinter.pressures_pa"]);
+    check("kinetic_to_elastic_max = 0.0", &["sinter.kinetic_to_elastic_max"]);
+    check("unbalanced_force_max = 2.0", &["sinter.unbalanced_force_max"]);
+    check("adaptive_step = false\nquasi_static_from_k = 1500.0", &["sinter.quasi_static_from_k", "adaptive_step = false"]);
     // a schedule that goes back in time, and one with a negative temperature
     for bad in ["[[0, 1000], [60, 1200], [30, 1673]]", "[[0, 1000], [60, -3]]"] {
         let p = tiny_config(&d, "");
@@ -337,7 +340,8 @@ fn a_time_step_too_large_for_the_cycle_is_stopped() {
     // the tiny cycle is 2619 s: 1000 steps need dt_s <= 2.6 s
     let e = sinter::load(&tiny_config(&d, "dt_s = 1e6")).unwrap_err().to_string();
     assert!(e.contains("sinter.dt_s") && e.contains("at least 1000"), "{e}");
-    let s = sinter::load(&tiny_config(&d, "dt_s = 2.5")).unwrap();
+    // with the step fixed (the adaptive step would take 2.5 s as 16 substeps of 0.16 s)
+    let s = sinter::load(&tiny_config(&d, "dt_s = 2.5\nadaptive_step = false")).unwrap();
     let e = sinter::run(&s, &mut |_| {}).unwrap_err().to_string();
     eprintln!("{e}");
     assert!(e.contains("sinter.dt_s") && (e.contains("not quasi-static") || e.contains("contact states lost")), "{e}");
@@ -404,4 +408,50 @@ fn a_neck_sliding_at_a_constant_rate_relaxes_to_its_viscous_force_without_ringin
         last = f;
     }
     assert!((last / limit - 1.0).abs() < 1e-6, "{last} vs {limit}");
+}
+
+/// Issue 15, item 3: a die run used for moduli is quasi-static. The quick specimen (300 spheres,
+/// the paper's cycle) at 5 MPa with the step fixed at 0.1 s is not: over the moduli windows
+/// (T ≥ 1523 K, the hold less 150 K, to the end of the hold) its kinetic/elastic energy reaches
+/// 0.21 and its unbalanced force 0.017 (measured) — the elastic energy of a 5 MPa compact is
+/// small, the flow's kinetic energy at the scaled masses is not. With the adaptive step (the
+/// default) every row there is under docs/model.md §2.5's limits, 0.05 and 0.01 (measured 0.015
+/// and 0.005), and the densification is the fixed step's to 1e-3 (the flow is viscous: the
+/// inertia the adaptive step removes does not move it; measured 1.5e-4 relative).
+#[test]
+fn the_adaptive_step_keeps_a_low_pressure_die_run_quasi_static() {
+    let d = tmp("adaptive");
+    let cfg = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/dem/sinter-quick.toml");
+    let mut s = sinter::load(&cfg).unwrap();
+    s.with_pressure(5e6);
+    s.vtk_every_s = 0.0;
+    let from = s.hold_temperature() - 150.0;
+    let window_max = |r: &sinter::SinterSummary| {
+        let t = sinterscale_core::io::Table::read_csv(&r.csv, &sinter::COLUMNS, &[]).unwrap();
+        let (temp, time) = (t.column("temperature_k").unwrap(), t.column("time_s").unwrap());
+        let (ke, ub) = (t.column("kinetic_to_elastic_energy").unwrap(), t.column("unbalanced_force_ratio").unwrap());
+        let rows: Vec<usize> = (0..temp.len()).filter(|&k| temp[k] >= from && time[k] <= s.hold.1 + 1e-6).collect();
+        assert!(rows.len() > 60, "{} rows in the windows", rows.len());
+        (rows.iter().map(|&k| ke[k]).fold(0.0, f64::max), rows.iter().map(|&k| ub[k]).fold(0.0, f64::max))
+    };
+    let mut fixed = s.clone();
+    fixed.adaptive = None;
+    fixed.press.out_dir = d.join("fixed");
+    let a = sinter::run(&fixed, &mut |_| {}).unwrap();
+    let (ke_a, ub_a) = window_max(&a);
+    s.press.out_dir = d.join("adaptive");
+    let b = sinter::run(&s, &mut |_| {}).unwrap();
+    let (ke_b, ub_b) = window_max(&b);
+    println!(
+        "5 MPa, T ≥ {from} K: fixed step KE/elastic ≤ {ke_a:.4}, unbalanced ≤ {ub_a:.4}; adaptive {ke_b:.4}, {ub_b:.4} \
+         (substep ≥ {} s, {} changes); ρ end of hold {:.5} vs {:.5}",
+        b.sinter_dt_min_s, b.step_changes, a.relative_density_end_of_hold, b.relative_density_end_of_hold
+    );
+    assert!(ke_a > 0.05, "the premise: the fixed step is not quasi-static at 5 MPa ({ke_a})");
+    assert!(ke_b < 0.05 && ub_b < 0.01, "adaptive: KE/elastic {ke_b}, unbalanced {ub_b}");
+    assert!(b.max_kinetic_to_elastic_energy_controlled < 0.05, "{}", b.max_kinetic_to_elastic_energy_controlled);
+    assert!(b.sinter_dt_min_s < s.dt && b.step_changes > 0);
+    assert!((b.relative_density_end_of_hold / a.relative_density_end_of_hold - 1.0).abs() < 1e-3);
+    assert_eq!(b.lost_contact_states, 0);
+    let _ = std::fs::remove_dir_all(&d);
 }

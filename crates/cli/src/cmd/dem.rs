@@ -165,7 +165,7 @@ fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
 fn sinter_text(s: &hot_press::SinterSummary) -> String {
     let w = &s.stage_wall_s;
     format!(
-        "{}\n  particles {}, threads {}, D0b {:.4e} m²/s, Q {:.1} kJ/mol\n  wall {:.2} s: settle {:.2}, press {:.2}, heating {:.2}, hold {:.2}, cooling {:.2}\n  cold pressing: {} steps at dt {:.3e} s (mass scale {}), green density {:.4} (inner {:.4})\n  cycle: {} steps at dt {:.3e} s, mass scale {:.3e} (k_max {:.3e} N/m), punch mass {:.3e} kg\n  relative density: start of hold {:.4} (inner {:.4}), end of hold {:.4} (inner {:.4}), final {:.4}\n  shrinkage {:.4}, neck a/r {:.4}, largest density drop in the hold {:.2e}\n  quasi-static: kinetic/elastic ≤ {:.3e}, unbalanced force ratio ≤ {:.3e}, pressure error in the hold ≤ {:.3e}\n  outputs: {}\n",
+        "{}\n  particles {}, threads {}, D0b {:.4e} m²/s, Q {:.1} kJ/mol\n  wall {:.2} s: settle {:.2}, press {:.2}, heating {:.2}, hold {:.2}, cooling {:.2}\n  cold pressing: {} steps at dt {:.3e} s (mass scale {}), green density {:.4} (inner {:.4})\n  cycle: {} steps at dt {:.3e} s, mass scale {:.3e} (k_max {:.3e} N/m), punch mass {:.3e} kg\n  relative density: start of hold {:.4} (inner {:.4}), end of hold {:.4} (inner {:.4}), final {:.4}\n  shrinkage {:.4}, neck a/r {:.4}, largest density drop in the hold {:.2e}\n  quasi-static: kinetic/elastic ≤ {:.3e}, unbalanced force ratio ≤ {:.3e}, pressure error in the hold ≤ {:.3e}\n{}  outputs: {}\n",
         if s.title.is_empty() { "dem sinter" } else { &s.title },
         s.particles,
         s.threads,
@@ -198,6 +198,13 @@ fn sinter_text(s: &hot_press::SinterSummary) -> String {
         s.max_kinetic_to_elastic_energy,
         s.max_unbalanced_force_ratio,
         s.max_pressure_error_hold,
+        match s.quasi_static_from_s {
+            Some(t) => format!(
+                "  adaptive step from t = {t:.0} s: substep ≥ {:.3e} s ({} changes); there kinetic/elastic ≤ {:.3e}, unbalanced ≤ {:.3e}\n",
+                s.sinter_dt_min_s, s.step_changes, s.max_kinetic_to_elastic_energy_controlled, s.max_unbalanced_force_ratio_controlled
+            ),
+            None => String::new(),
+        },
         s.out_dir.display()
     )
 }

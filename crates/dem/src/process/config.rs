@@ -395,6 +395,19 @@ pub struct SinterSection {
     pub stability_fraction: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mass_scale: Option<f64>,
+    /// The adaptive step of the sintering stage (default on; docs/dem.md "Quasi-static step"):
+    /// each step Δt of `dt_s` is taken as 2^k substeps with the masses / 4^k, k chosen from the
+    /// kinetic-to-elastic energy and unbalanced-force ratios against these setpoints (default
+    /// 0.025 and 0.005, half of docs/model.md §2.5's limits), from `quasi_static_from_k` on
+    /// (default T_start).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub adaptive_step: Option<bool>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kinetic_to_elastic_max: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unbalanced_force_max: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub quasi_static_from_k: Option<f64>,
     /// Step multiple below T_start (default 10; 1 turns it off).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cold_step_multiple: Option<u64>,

@@ -15,10 +15,11 @@
 //! sintering stage, ~2e-3, is of the second kind: it stays at Δt/64.) A check that cannot
 //! measure (no elastic energy yet) changes nothing.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-/// The step of a sintering stage, adapted to its quasi-static checks.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// The step of a sintering stage, adapted to its quasi-static checks (serialised whole, window
+/// included, so that a checkpointed cycle resumes bit for bit).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AdaptiveStep {
     /// The largest step, s.
     pub dt_max: f64,
@@ -29,8 +30,13 @@ pub struct AdaptiveStep {
     pub max_level: u32,
     pub kinetic_to_elastic_max: f64,
     pub unbalanced_max: f64,
+    /// A window's largest kinetic/elastic ratio below this share of its setpoint lets the step
+    /// double ([`UP`] by default, as for the unbalanced force). The kinetic energy grows as Δt²,
+    /// so only a share under DOWN/4 keeps the doubled step from going straight back down (the
+    /// die specimen's cycle at 5 MPa, with UP: 24 changes in 3,600 s, one every ~30 s).
+    #[serde(default = "default_up")]
+    pub up_kinetic: f64,
     /// The checks since the last change: (kinetic/elastic, unbalanced).
-    #[serde(skip)]
     window: Vec<(f64, f64)>,
     /// Deepest level reached.
     pub deepest: u32,
@@ -44,9 +50,28 @@ pub const WINDOW: usize = 6;
 pub const DOWN: f64 = 0.8;
 pub const UP: f64 = 0.4;
 
+fn default_up() -> f64 {
+    UP
+}
+
 impl AdaptiveStep {
     pub fn new(dt_max: f64, kinetic_to_elastic_max: f64, unbalanced_max: f64) -> Self {
-        AdaptiveStep { dt_max, level: 0, max_level: 4, kinetic_to_elastic_max, unbalanced_max, window: Vec::new(), deepest: 0 }
+        AdaptiveStep {
+            dt_max,
+            level: 0,
+            max_level: 4,
+            kinetic_to_elastic_max,
+            unbalanced_max,
+            up_kinetic: UP,
+            window: Vec::new(),
+            deepest: 0,
+        }
+    }
+
+    /// With the kinetic energy's share for a doubling set to `up` (see [`AdaptiveStep::up_kinetic`]).
+    pub fn with_kinetic_up(mut self, up: f64) -> Self {
+        self.up_kinetic = up;
+        self
     }
 
     pub fn dt(&self) -> f64 {
@@ -75,7 +100,7 @@ impl AdaptiveStep {
             self.level += 1;
             self.deepest = self.deepest.max(self.level);
             Some(0.5)
-        } else if ke_hi < UP * self.kinetic_to_elastic_max && ub_hi < UP * self.unbalanced_max && self.level > 0 {
+        } else if ke_hi < self.up_kinetic * self.kinetic_to_elastic_max && ub_hi < UP * self.unbalanced_max && self.level > 0 {
             self.level -= 1;
             Some(2.0)
         } else {

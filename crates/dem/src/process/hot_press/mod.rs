@@ -57,6 +57,9 @@ pub struct SinterSetup {
     pub dt: f64,
     pub stability_fraction: f64,
     pub mass_scale: Option<f64>,
+    /// The adaptive step (None: off): its setpoints for the kinetic-to-elastic and the
+    /// unbalanced-force ratio, and the temperature from which it acts.
+    pub adaptive: Option<AdaptiveSetpoints>,
     /// Below T_start (before the schedule first reaches it) the cycle steps by this multiple of
     /// dt, masses × its square (same stability, cold contacts only).
     pub cold_multiple: u64,
@@ -72,6 +75,20 @@ pub struct SinterSetup {
     /// Pressures of a sweep (empty: one run).
     pub sweep: Vec<f64>,
 }
+
+/// The setpoints of the cycle's adaptive step ([`crate::process::quasi_static::AdaptiveStep`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdaptiveSetpoints {
+    pub kinetic_to_elastic_max: f64,
+    pub unbalanced_force_max: f64,
+    /// The step adapts once the cycle has reached this temperature (and T_start), K.
+    pub from_k: f64,
+}
+
+/// The default setpoints: half of docs/model.md §2.5's limits (0.05, 0.01), as the periodic
+/// cell's (the step follows window medians, so single rows may pass a setpoint).
+pub const DEFAULT_KINETIC_TO_ELASTIC: f64 = 0.025;
+pub const DEFAULT_UNBALANCED: f64 = 0.005;
 
 /// The fewest steps a thermal cycle may take (a cycle of fewer steps cannot follow the heating
 /// and the hold; the default 0.1 s gives 60,000 for the paper's cycle).
@@ -213,6 +230,34 @@ pub fn setup(cfg: DieConfig, path: &Path) -> Result<SinterSetup, InputError> {
     if update_every == 0 {
         return Err(c.range("sinter.update_every_steps", 0.0, Some((1.0, true)), None).unwrap_err());
     }
+    let adaptive = if s.adaptive_step.unwrap_or(true) {
+        Some(AdaptiveSetpoints {
+            kinetic_to_elastic_max: c.range(
+                "sinter.kinetic_to_elastic_max",
+                s.kinetic_to_elastic_max.unwrap_or(DEFAULT_KINETIC_TO_ELASTIC),
+                Some((0.0, false)),
+                Some((1.0, true)),
+            )?,
+            unbalanced_force_max: c.range(
+                "sinter.unbalanced_force_max",
+                s.unbalanced_force_max.unwrap_or(DEFAULT_UNBALANCED),
+                Some((0.0, false)),
+                Some((1.0, true)),
+            )?,
+            from_k: c.temperature("sinter.quasi_static_from_k", s.quasi_static_from_k.unwrap_or(params.t_start))?,
+        })
+    } else {
+        for (key, given) in [
+            ("sinter.kinetic_to_elastic_max", s.kinetic_to_elastic_max.is_some()),
+            ("sinter.unbalanced_force_max", s.unbalanced_force_max.is_some()),
+            ("sinter.quasi_static_from_k", s.quasi_static_from_k.is_some()),
+        ] {
+            if given {
+                return Err(c.invalid(key, "has no effect with sinter.adaptive_step = false"));
+            }
+        }
+        None
+    };
     Ok(SinterSetup {
         law: SinteringLaw::new(press.law.clone(), params),
         press,
@@ -229,6 +274,7 @@ pub fn setup(cfg: DieConfig, path: &Path) -> Result<SinterSetup, InputError> {
             Some((1.0, true)),
         )?,
         mass_scale: s.mass_scale.map(|m| c.range("sinter.mass_scale", m, Some((1.0, true)), None)).transpose()?,
+        adaptive,
         cold_multiple: match s.cold_step_multiple.unwrap_or(10) {
             0 => return Err(c.range("sinter.cold_step_multiple", 0.0, Some((1.0, true)), None).unwrap_err()),
             m => m,

@@ -238,6 +238,19 @@ pub struct SinterSummary {
     pub max_kinetic_to_elastic_energy: f64,
     pub max_unbalanced_force_ratio: f64,
     pub max_pressure_error_hold: f64,
+    /// The same maxima over the rows where the adaptive step acts (from `quasi_static_from_s`
+    /// on the heating clock; 0 with the step off), the smallest substep it took and how often
+    /// it changed the step.
+    #[serde(default)]
+    pub max_kinetic_to_elastic_energy_controlled: f64,
+    #[serde(default)]
+    pub max_unbalanced_force_ratio_controlled: f64,
+    #[serde(default)]
+    pub quasi_static_from_s: Option<f64>,
+    #[serde(default)]
+    pub sinter_dt_min_s: f64,
+    #[serde(default)]
+    pub step_changes: u32,
     pub lost_contact_states: u64,
     /// The relative density at the end of the cycle in rings of the column (ring mid radius m,
     /// ρ) over its whole height, and in slices (mid height above the bottom m, ρ) over the whole
@@ -330,6 +343,11 @@ impl Observer<Stop<'_>> for CompactRows {
 pub struct CycleChecks {
     pub max_kinetic_to_elastic: f64,
     pub max_unbalanced_force: f64,
+    /// The same over the rows where the adaptive step acts (from `CycleRows::control_from_s`).
+    #[serde(default)]
+    pub max_kinetic_to_elastic_controlled: f64,
+    #[serde(default)]
+    pub max_unbalanced_force_controlled: f64,
     /// Largest |σ_punch/P − 1| in the hold.
     pub max_pressure_error_hold: f64,
     /// Largest decrease of ρ between consecutive rows of the hold.
@@ -351,8 +369,9 @@ pub struct CycleRows {
     /// The cycle's steps at the start and the end of the hold.
     hold_steps: (u64, u64),
     pub checks: CycleChecks,
-    mass_scale: f64,
-    dt: f64,
+    /// Heating-clock time from which the adaptive step acts (infinite: never); the rows from it
+    /// on have their own maxima in the checks.
+    pub control_from_s: f64,
 }
 
 impl CycleRows {
@@ -362,22 +381,12 @@ impl CycleRows {
         let mut table = Table::new(COLUMNS);
         table.push(first.values(mass_scale, dt));
         let checks = CycleChecks { at_hold_start: (hold_steps.0 == 0).then_some(first.measure), ..Default::default() };
-        CycleRows { table, every, h_start, prev: (0.0, h_start), hold_steps, checks, mass_scale, dt }
+        CycleRows { table, every, h_start, prev: (0.0, h_start), hold_steps, checks, control_from_s: f64::INFINITY }
     }
 
     /// The rows of a resumed cycle: the earlier rows, the last row's (time, height) and the checks.
-    #[allow(clippy::too_many_arguments)]
-    pub fn resumed(
-        table: Table,
-        every: u64,
-        h_start: f64,
-        hold_steps: (u64, u64),
-        mass_scale: f64,
-        dt: f64,
-        prev: (f64, f64),
-        checks: CycleChecks,
-    ) -> Self {
-        CycleRows { table, every, h_start, prev, hold_steps, checks, mass_scale, dt }
+    pub fn resumed(table: Table, every: u64, h_start: f64, hold_steps: (u64, u64), prev: (f64, f64), checks: CycleChecks) -> Self {
+        CycleRows { table, every, h_start, prev, hold_steps, checks, control_from_s: f64::INFINITY }
     }
 
     /// The last row's time and column height.
@@ -401,6 +410,10 @@ impl Observer<Stop<'_>> for CycleRows {
         let c = &mut self.checks;
         c.max_kinetic_to_elastic = c.max_kinetic_to_elastic.max(m.kinetic_energy_j / m.elastic_energy_j);
         c.max_unbalanced_force = c.max_unbalanced_force.max(m.unbalanced_force_ratio);
+        if tn >= self.control_from_s {
+            c.max_kinetic_to_elastic_controlled = c.max_kinetic_to_elastic_controlled.max(m.kinetic_energy_j / m.elastic_energy_j);
+            c.max_unbalanced_force_controlled = c.max_unbalanced_force_controlled.max(m.unbalanced_force_ratio);
+        }
         if count >= self.hold_steps.0 && count <= self.hold_steps.1 {
             let target = s.pressure.eval(tn);
             if target > 0.0 {
@@ -417,7 +430,8 @@ impl Observer<Stop<'_>> for CycleRows {
         if boundaries.contains(&Boundary::HoldEnd) {
             c.at_hold_end = Some(*m);
         }
-        self.table.push(row.values(self.mass_scale, self.dt));
+        // the step and mass scale in use (cold steps: m Δt with masses × m²; adaptive substeps)
+        self.table.push(row.values(w.params.mass_scale, w.params.dt));
         Ok(())
     }
 }

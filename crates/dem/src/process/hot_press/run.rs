@@ -10,6 +10,7 @@ use crate::engine::walls::{Die, Punch, PunchControl, Schedule};
 use crate::engine::world::World;
 use crate::laws::sintering::SinteringLaw;
 use crate::process::outputs::{due, frame_sintering, steps_to_next, Boundary, FrameSet, Observer, VtkFrames};
+use crate::process::quasi_static::AdaptiveStep;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 use sinterscale_core::io::{write_json, Table};
@@ -248,6 +249,9 @@ pub fn sinter_stage(s: &SinterSetup, pressed: Pressed, progress: &mut dyn FnMut(
         green,
         d0b_m2_s: s.law.params.material.gb_diffusion.d0_m2_s,
         q_j_mol: s.law.params.material.gb_diffusion.q_j_mol,
+        adaptive: s.adaptive.map(|a| AdaptiveStep::new(s.dt, a.kinetic_to_elastic_max, a.unbalanced_force_max).with_kinetic_up(KINETIC_UP)),
+        since_check: (0.0, 0),
+        step_changes: 0,
     };
     cycle(s, w, state, rows, frames, press_csv, progress)
 }
@@ -277,7 +281,20 @@ struct CycleState {
     /// The diffusivity the cycle runs with (it may come from `--d0b`).
     d0b_m2_s: f64,
     q_j_mol: f64,
+    /// The adaptive step (None: off): each step of `dt_s` is 2^level substeps.
+    adaptive: Option<AdaptiveStep>,
+    /// Process time and substeps since its last check.
+    since_check: (f64, u64),
+    /// How often it changed the step.
+    step_changes: u32,
 }
+
+/// Process time between two checks of the adaptive step, s (as the periodic cell's).
+const CHECK_EVERY_S: f64 = 5.0;
+/// The kinetic energy's share of its setpoint under which the step may double: under DOWN/4
+/// (0.2), so that the ×4 of a doubled step stays under the share that halves it (with 0.4: 24
+/// changes over the 5 MPa cycle of the paper's specimen, one every ~30 s; measured in docs/dem.md).
+const KINETIC_UP: f64 = 0.15;
 
 /// The cycle's row interval and the steps at the start and the end of the hold.
 fn cycle_steps(s: &SinterSetup) -> (u64, (u64, u64)) {
@@ -347,8 +364,12 @@ pub fn resume(s: &SinterSetup, checkpoint: &std::path::Path, progress: &mut dyn 
     sinterscale_core::checkpoint::Checkpoint::new("dem", 0, made_with, Vec::new())
         .check_config(&s.press.config_hash)
         .map_err(|m| bad(format!("{m}: resume it with the config it was made with")))?;
-    let state: CycleState = serde_json::from_value(extra.get("cycle").cloned().unwrap_or_default())
-        .map_err(|_| bad("holds no thermal-cycle state (not written during `sinter dem sinter`'s cycle)".into()))?;
+    let state: CycleState = match extra.get("cycle") {
+        None => return Err(bad("holds no thermal-cycle state (not written during `sinter dem sinter`'s cycle)".into())),
+        Some(v) => serde_json::from_value(v.clone()).map_err(|e| {
+            bad(format!("its thermal-cycle state does not read ({e}): written by another version of sinterscale; run the cycle again"))
+        })?,
+    };
     // the diffusivity may come from the command line (--d0b), which the config's hash does not see
     let law = s.law.params.material.gb_diffusion;
     if (state.d0b_m2_s, state.q_j_mol) != (law.d0_m2_s, law.q_j_mol) {
@@ -375,7 +396,7 @@ pub fn resume(s: &SinterSetup, checkpoint: &std::path::Path, progress: &mut dyn 
     if table.columns != old.columns {
         return Err(bad(format!("{}: not the columns this version writes", dir.join("sinter.csv").display())));
     }
-    let rows = CycleRows::resumed(table, csv_steps, state.h_start_m, hold_steps, state.mass_scale_factor, s.dt, state.prev, state.checks);
+    let rows = CycleRows::resumed(table, csv_steps, state.h_start_m, hold_steps, state.prev, state.checks);
     let vtk_steps = interval_steps(s, s.vtk_every_s);
     let series = FrameSet::new(&dir, state.heating_clock_origin_s);
     let mut frames = VtkFrames::new(series, vtk_steps, &[Boundary::HoldStart], frame_sintering);
@@ -407,6 +428,9 @@ fn cycle(
         h_start_m: h_start,
         mut stage_wall,
         green,
+        mut adaptive,
+        mut since_check,
+        mut step_changes,
         ..
     } = state.clone();
     let start = state;
@@ -422,7 +446,16 @@ fn cycle(
     let mut done = start.sinter_done_steps;
     // the checkpoint's extra: where the cycle stands; the fields the loop does not change are
     // the starting state's
-    let at = |done: u64, f_cur: f64, f_built: f64, cold_mode: bool, rows: &CycleRows, stage_wall: StageWall| {
+    #[allow(clippy::too_many_arguments)]
+    let at = |done: u64,
+              f_cur: f64,
+              f_built: f64,
+              cold_mode: bool,
+              rows: &CycleRows,
+              stage_wall: StageWall,
+              adaptive: &Option<AdaptiveStep>,
+              since_check: (f64, u64),
+              step_changes: u32| {
         let st = CycleState {
             sinter_done_steps: done,
             f_cur,
@@ -431,12 +464,20 @@ fn cycle(
             prev: rows.prev(),
             checks: rows.checks,
             stage_wall,
+            adaptive: adaptive.clone(),
+            since_check,
+            step_changes,
             ..start.clone()
         };
         serde_json::json!({"sinter_done_steps": done, "heating_clock_origin_s": t_clock0, "cycle": st})
     };
     // the first time the schedule reaches T_start
     let t_cross = s.temperature.first_time_at(s.law.params.t_start).unwrap_or(f64::INFINITY);
+    // where the adaptive step starts to act: past T_start and its setpoints' temperature
+    let t_control = s
+        .adaptive
+        .map_or(f64::INFINITY, |a| t_cross.max(s.temperature.first_time_at(a.from_k.max(s.law.params.t_start)).unwrap_or(f64::INFINITY)));
+    rows.control_from_s = t_control;
     while done < nsteps {
         let t = done as f64 * s.dt;
         let mut k = (nsteps - done).min(s.update_every).min(steps_to_next(done, [rows.interval(), frames.interval(), ck_steps]));
@@ -490,7 +531,9 @@ fn cycle(
         }
         let stage = s.stage(t + 0.5 * k as f64 * s.dt);
         let t0 = Instant::now();
-        w.run(if cold { k / m } else { k });
+        // the adaptive step's substeps (never in the cold steps: it acts from T_start on)
+        let sub = if cold { 1 } else { adaptive.as_ref().map_or(1, |a| 1u64 << a.level) };
+        w.run(if cold { k / m } else { k * sub });
         let el = t0.elapsed().as_secs_f64();
         match stage {
             1 => stage_wall.heating_s += el,
@@ -502,6 +545,32 @@ fn cycle(
             return Err(e);
         }
         let tn = done as f64 * s.dt;
+        // the quasi-static checks of the adaptive step, every CHECK_EVERY_S of the process (and
+        // at least 20 substeps) once the cycle is past T_start and the setpoints' temperature
+        if let Some(a) = adaptive.as_mut() {
+            if !cold && tn > t_control {
+                since_check.0 += k as f64 * s.dt;
+                since_check.1 += k * sub;
+                if since_check.0 >= CHECK_EVERY_S * (1.0 - 1e-9) && since_check.1 >= 20 {
+                    since_check = (0.0, 0);
+                    let m = w.measure(None);
+                    let (ke, ub) = (m.kinetic_energy_j / m.elastic_energy_j, m.unbalanced_force_ratio);
+                    if let Some(q) = a.check(ke, ub) {
+                        // Δt × q with the masses × q²: the step stays the same fraction of the
+                        // stiffest contact's period; only the flow's inertia changes (∝ Δt²)
+                        let q2 = q * q;
+                        w.particles.scale_mass(q2);
+                        w.params.mass_scale *= q2;
+                        w.params.dt *= q;
+                        if let Some(PunchControl::Force { mass, .. }) = w.die.punch.as_mut().map(|p| &mut p.control) {
+                            *mass *= q2;
+                        }
+                        step_changes += 1;
+                        progress(&format!("t = {tn:.0} s: substep {:.3e} s (×{q}; kinetic/elastic {ke:.2e}, unbalanced {ub:.2e})", a.dt()));
+                    }
+                }
+            }
+        }
         let mut boundaries = Vec::new();
         if done == hold_step {
             boundaries.push(Boundary::HoldStart);
@@ -520,7 +589,7 @@ fn cycle(
         if due(done, ck_steps) {
             // the rows first (see press::run): a resume cuts them back to its checkpoint
             rows.table.write_csv(&csv)?;
-            let extra = at(done, f_cur, f_built, cold_mode, &rows, stage_wall);
+            let extra = at(done, f_cur, f_built, cold_mode, &rows, stage_wall, &adaptive, since_check, step_changes);
             crate::engine::checkpoint::save(&ckpt, &w, &extra, s.press.config_hash)?;
         }
         sinterscale_core::progress::advance("thermal cycle", tn, s.duration, "s");
@@ -538,7 +607,7 @@ fn cycle(
     let last = measure_row(s, &w, s.stage(s.duration), s.duration, h_start, None);
     frames.finish(&w, done)?;
     rows.table.write_csv(&csv)?;
-    let extra = at(done, f_cur, f_built, cold_mode, &rows, stage_wall);
+    let extra = at(done, f_cur, f_built, cold_mode, &rows, stage_wall, &adaptive, since_check, step_changes);
     crate::engine::checkpoint::save(&ckpt, &w, &extra, s.press.config_hash)?;
     let plots = plot(&rows.table, &dir, &s.press.title)?;
     let profiles = write_profiles(&w, &dir)?;
@@ -579,6 +648,11 @@ fn cycle(
         max_kinetic_to_elastic_energy: checks.max_kinetic_to_elastic,
         max_unbalanced_force_ratio: checks.max_unbalanced_force,
         max_pressure_error_hold: checks.max_pressure_error_hold,
+        max_kinetic_to_elastic_energy_controlled: checks.max_kinetic_to_elastic_controlled,
+        max_unbalanced_force_ratio_controlled: checks.max_unbalanced_force_controlled,
+        quasi_static_from_s: t_control.is_finite().then_some(t_control),
+        sinter_dt_min_s: adaptive.as_ref().map_or(s.dt, |a| a.dt_max / (1u64 << a.deepest) as f64),
+        step_changes,
         lost_contact_states: w.lost_states,
         density_profile_radial: profiles.radial,
         density_profile_axial: profiles.axial,
