@@ -66,6 +66,25 @@ pub struct RunModuli {
     pub pressure_pa: f64,
     pub table: Vec<ModuliSample>,
     pub csv: PathBuf,
+    /// The largest kinetic/elastic and unbalanced-force ratios over the rows the windows read.
+    pub window_ratios: (f64, f64),
+}
+
+/// The largest kinetic-to-elastic and unbalanced-force ratios of a die run's rows from the first
+/// at `min_t` (the hold's start without it) to the end of the hold: the rows the moduli windows
+/// read (docs/model.md §2.5 asks < 0.05 and < 0.01 there; issue 15 item 3).
+pub fn window_ratios(s: &SinterSetup, csv: &Path, min_t: Option<f64>) -> Result<(f64, f64)> {
+    let t = Table::read_csv(csv, &["time_s", "temperature_k", "kinetic_to_elastic_energy", "unbalanced_force_ratio"], &hot_press::COLUMNS)?;
+    let col = |n: &str| t.column(n).expect("required column");
+    let (time, temp, ke, ub) = (col("time_s"), col("temperature_k"), col("kinetic_to_elastic_energy"), col("unbalanced_force_ratio"));
+    let (h0, h1) = s.hold;
+    let t_from = min_t.and_then(|m| time.iter().zip(&temp).find(|(_, &x)| x >= m).map(|(&x, _)| x)).unwrap_or(h0);
+    let (mut a, mut b) = (0.0f64, 0.0f64);
+    for k in (0..time.len()).filter(|&k| time[k] >= t_from - 1e-9 && time[k] <= h1 + 1e-9) {
+        a = a.max(ke[k]);
+        b = b.max(ub[k]);
+    }
+    Ok((a, b))
 }
 
 /// η_ref of a setup's sintering law at temperature `t_k` for spheres of radius `r_mean`.
@@ -183,6 +202,11 @@ pub struct StudyRun {
     pub csv: PathBuf,
     /// Its DEM run's directory.
     pub out_dir: Option<PathBuf>,
+    /// The largest kinetic/elastic and unbalanced-force ratios over the rows its windows read.
+    #[serde(default)]
+    pub max_kinetic_to_elastic_in_windows: f64,
+    #[serde(default)]
+    pub max_unbalanced_in_windows: f64,
 }
 
 /// The study's result (`moduli.json`).
@@ -221,6 +245,7 @@ pub fn study(setup: &SinterSetup, cfg: &ModuliConfig, out: &Path, say: &dyn Fn(&
             hot_press::run(s, &mut |m: &str| say(&format!("  {m}")))?;
         }
         let samples = run_moduli(s, &csv, cfg.window_s, cfg.min_temperature_k)?;
+        let ratios = window_ratios(s, &csv, cfg.min_temperature_k)?;
         let table = sorted_unique(table_samples(&samples));
         let mut t = Table::new([
             "time_s",
@@ -252,7 +277,7 @@ pub fn study(setup: &SinterSetup, cfg: &ModuliConfig, out: &Path, say: &dyn Fn(&
         }
         let csv_out = out.join(format!("moduli-{}MPa.csv", p / 1e6));
         t.write_csv(&csv_out)?;
-        per_run.push(RunModuli { pressure_pa: p, table, csv: csv_out });
+        per_run.push(RunModuli { pressure_pa: p, table, csv: csv_out, window_ratios: ratios });
         windowed.push(samples);
     }
     let t_hold = setup.temperature.eval(setup.hold.0);
@@ -349,11 +374,14 @@ pub fn study(setup: &SinterSetup, cfg: &ModuliConfig, out: &Path, say: &dyn Fn(&
     let mut text = format!("moduli from {} DEM runs at {t_hold} K (η_ref = k_B T r³/(D_gb δ Ω) = {eref:.3e} Pa·s)\n", per_run.len());
     for r in &per_run {
         text.push_str(&format!(
-            "  {:>5.1} MPa: {} samples, ρ {:.4}..{:.4}\n",
+            "  {:>5.1} MPa: {} samples, ρ {:.4}..{:.4}; in the windows KE/elastic ≤ {:.3}, unbalanced ≤ {:.4}{}\n",
             r.pressure_pa / 1e6,
             r.table.len(),
             r.table.first().map_or(f64::NAN, |s| s.relative_density),
-            r.table.last().map_or(f64::NAN, |s| s.relative_density)
+            r.table.last().map_or(f64::NAN, |s| s.relative_density),
+            r.window_ratios.0,
+            r.window_ratios.1,
+            if r.window_ratios.0 < 0.05 && r.window_ratios.1 < 0.01 { "" } else { " (not quasi-static: above 0.05 / 0.01)" }
         ));
     }
     match &coll {
@@ -403,6 +431,8 @@ pub fn study(setup: &SinterSetup, cfg: &ModuliConfig, out: &Path, say: &dyn Fn(&
                 samples: r.table.len(),
                 csv: r.csv.clone(),
                 out_dir: runs.iter().find(|s| (s.pressure.eval(s.hold.0) - r.pressure_pa).abs() < 1.0).map(|s| s.press.out_dir.clone()),
+                max_kinetic_to_elastic_in_windows: r.window_ratios.0,
+                max_unbalanced_in_windows: r.window_ratios.1,
             })
             .collect(),
         collapse: coll,
