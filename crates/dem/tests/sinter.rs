@@ -292,7 +292,13 @@ fn config_errors_name_file_and_key() {
 }
 
 /// Calibration with the DEM in the loop on the tiny specimen: a curve simulated at D0b = 9e-5
-/// m²/s (with 0.5 % noise) is fitted from 1.24e-5.
+/// m²/s on the same compact (with 0.5 % noise) is fitted from 1.24e-5: the point estimate only.
+/// The residual-only interval of one specimen is not a 95 % interval here: over the noise seeds
+/// 11–15 (tolerance 0.002 on ln D0b) the fits were 9.20, 8.86, 9.13, 9.19, 8.76e-5 (sd of ln D0b
+/// 2.2 %) against a residual standard error of ~1 %, and 2 of the 5 intervals held 9e-5. The
+/// fitted ρ(t; D0b) is rough in D0b (each D0b is another trajectory of the same packing, as
+/// another packing is), which the residuals do not see; `calibrate_d0b`'s specimen ensemble
+/// carries that spread (tests/calibration.rs: the truth of another packing inside its interval).
 #[test]
 #[ignore = "about 30 s: cargo test --release -p sinterscale-dem --test sinter -- --ignored --nocapture"]
 fn calibration_recovers_d0_on_a_tiny_specimen() {
@@ -314,7 +320,7 @@ fn calibration_recovers_d0_on_a_tiny_specimen() {
         *y *= 1.0 + noise.sample(&mut rng);
     }
     let mut k = 1;
-    let c = calibrate::calibrate_d0(&[measured], 1.24e-5, (1e-6, 1e-3), 0.02, |d0| {
+    let c = calibrate::calibrate_d0(&[measured], 1.24e-5, (1e-6, 1e-3), 0.002, |d0| {
         k += 1;
         Ok(vec![sim(d0, k)?])
     })
@@ -323,10 +329,10 @@ fn calibration_recovers_d0_on_a_tiny_specimen() {
         "fitted D0b {:.4e}, 95 % [{:.4e}, {:.4e}], {} runs, rms {:.3e}",
         c.d0_m2_s, c.d0_ci95_m2_s.0, c.d0_ci95_m2_s.1, c.runs, c.rms_residual
     );
-    // 0.5 % noise on ~90 points of a curve whose sensitivity d ρ/d ln D0 is ~0.02–0.05: the
-    // standard error of ln D0 is a few %, so 10 % is ~3 σ
+    // the fits' scatter over noise seeds is 2.2 % in ln D0b (above): 10 % is ~4.5 σ
     assert!((c.d0_m2_s / 9e-5 - 1.0).abs() < 0.1, "{c:?}");
-    assert!(c.d0_ci95_m2_s.0 < 9e-5 * 1.05 && c.d0_ci95_m2_s.1 > 9e-5 * 0.95, "{c:?}");
+    // the optimiser's bracket is well inside the fits' scatter
+    assert!(c.tolerance_ln < 0.005, "{c:?}");
     let _ = std::fs::remove_dir_all(&d);
 }
 
