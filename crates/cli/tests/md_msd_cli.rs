@@ -119,10 +119,13 @@ fn recovers_a_known_boundary_diffusivity_from_a_lammps_dump_with_sliding_grains(
         assert!(ci[0] <= truth && truth <= ci[1], "{}: 95 % interval {ci:?} misses {truth}", s["species"]);
         assert!(ci[1] / ci[0] < 2.0, "{}: a meaningful interval {ci:?}", s["species"]);
     }
-    // δ·D from all atoms: the n_gb diffusing atoms over two boundaries of 10 × 10 Å².
+    // δ·D from all atoms: the diffusing layers are the two (1 Å apart) at each boundary, so
+    // δ = 2 Å and δ·D = 2 Å × D (check: the n_gb = 100 atoms at 4 Å³ each over the two 10 × 10
+    // Å² boundaries are 2 Å thick); Å³/ps → m³/s by 1e-18
+    assert_eq!(n_gb, 100);
     let dd = j["delta_d_gb_all_atoms_m3_s"].as_f64().unwrap();
     let se = j["delta_d_gb_all_atoms_std_error_m3_s"].as_f64().unwrap();
-    let truth_dd = n_gb as f64 * D / 200.0 * 1e-18;
+    let truth_dd = 2.0 * D * 1e-18;
     assert!((dd - truth_dd).abs() < 2.4 * se && se < 0.15 * truth_dd, "δ·D {dd:e} ± {se:e} vs {truth_dd:e}");
     // Without per-grain drift removal the sliding would dominate: the grains moved by Å.
     let slide = j["grain_sliding_a"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap().abs()).fold(0.0, f64::max);

@@ -188,7 +188,16 @@ pub fn analyse_boundary(
     let d = all.result.d_inst_a2_ps;
     let delta_d_slab = Estimate { value: d.value * spec.slab_width_a, std_error: d.std_error * spec.slab_width_a };
     let every = MsdSpec { atoms: None, region: Region::All, components: [true, true, false], drift, origin_stride: stride, max_lag };
-    let delta_d_all = delta_d_all_atoms(fr, &every, n_planes * spec.area_a2, w, spec.blocks)?;
+    // Ω: the periodic box's volume per atom, or (z not periodic) the first frame's z extent
+    // over the area per atom
+    let first = &fr.positions[..n];
+    let height = if spec.box_z_a > 0.0 {
+        spec.box_z_a
+    } else {
+        first.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max) - first.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min)
+    };
+    let omega = spec.area_a2 * height / n as f64;
+    let delta_d_all = delta_d_all_atoms(fr, &every, n_planes * spec.area_a2, omega, w, spec.blocks)?;
     // Sliding of grain B against grain A (interiors, first to last frame).
     let last = &fr.positions[(fr.n_frames() - 1) * n..];
     let mut s = [[0.0f64; 2]; 2];
@@ -298,9 +307,12 @@ mod tests {
                 assert!(s.ci95_a2_ps.0 <= d && d <= s.ci95_a2_ps.1, "{grains:?} {}: {:?}", s.label, s.ci95_a2_ps);
                 assert!(s.d_a2_ps.std_error < 0.15 * d, "{grains:?} {}: {:?}", s.label, s.d_a2_ps);
             }
-            // Truth: the diffusing atoms are the 2 layers around each plane, over two areas.
+            // Truth: the diffusing atoms are the 2 layers (1 Å apart) around each plane, so each
+            // boundary is δ = 2 Å thick: δ·D = 2 Å × D (check: the 32 diffusing atoms at 12.5 Å³
+            // each, over the two boundaries' 200 Å², are 2 Å thick)
             let m = in_gb.iter().filter(|b| **b).count() as f64;
-            let truth = m * d / (2.0 * 100.0);
+            let truth = 2.0 * d;
+            assert!((m * 12.5 / 200.0 - 2.0).abs() < 1e-12, "{m}");
             let e = r.delta_d_all_a3_ps;
             let (lo, hi) = e.ci95(7);
             assert!(lo <= truth && truth <= hi && e.std_error < 0.15 * truth, "{grains:?}: {e:?} vs {truth}");

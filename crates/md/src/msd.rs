@@ -32,10 +32,12 @@
 //! (`window_scan`), which shows how the result moves with the window.
 //!
 //! δ·D_gb without a slab width: [`delta_d_all_atoms`] takes the in-plane MSD of all atoms, each
-//! referred to its own grain's drift, and δ D_gb = N · D_inst(all) / A_gb with A_gb the total
-//! boundary area (both boundaries of a periodic bicrystal): the summed squared displacements
-//! over the boundary area (Mishin's form), in which the grain interiors add only their constant
-//! vibrational plateau. Its window is the slab's diffusive window: diluted by the interiors'
+//! referred to its own grain's drift, and δ D_gb = Ω N · D_inst(all) / A_gb with A_gb the total
+//! boundary area (both boundaries of a periodic bicrystal) and Ω the volume per atom: the summed
+//! squared displacements over the boundary area (Mishin's form, Σ Δr² / (2d t A_gb n) with n =
+//! 1/Ω the number density), in which the grain interiors add only their constant vibrational
+//! plateau. (Before 2026-12-20 the factor Ω was missing: the values, labelled Å³/ps, were in
+//! atoms/ps, 12× too small for NiAl's Ω ≈ 12 Å³.) Its window is the slab's diffusive window: diluted by the interiors'
 //! plateau, the all-atom MSD's own log slope reaches 1 only much later.
 
 use rayon::prelude::*;
@@ -539,18 +541,29 @@ pub fn diffusion_auto(fr: &Frames, spec: &MsdSpec, tolerance: f64, blocks: usize
     Ok(AutoDiffusion { result, choice, window_scan })
 }
 
-/// δ·D_gb in Å³/ps from the in-plane MSD of all atoms (module docs): N · D_inst / A over
-/// `window_ps`, with `area_a2` the total boundary area. `spec` must select all atoms
-/// ([`Region::All`], no mask) with in-plane components; its drift refers each atom to its grain.
-pub fn delta_d_all_atoms(fr: &Frames, spec: &MsdSpec, area_a2: f64, window_ps: (f64, f64), blocks: usize) -> Result<Estimate, MsdError> {
+/// δ·D_gb in Å³/ps from the in-plane MSD of all atoms (module docs): Ω N · D_inst / A over
+/// `window_ps`, with `area_a2` the total boundary area and `volume_per_atom_a3` Ω (the box
+/// volume over the atom count). `spec` must select all atoms ([`Region::All`], no mask) with
+/// in-plane components; its drift refers each atom to its grain.
+pub fn delta_d_all_atoms(
+    fr: &Frames,
+    spec: &MsdSpec,
+    area_a2: f64,
+    volume_per_atom_a3: f64,
+    window_ps: (f64, f64),
+    blocks: usize,
+) -> Result<Estimate, MsdError> {
     if !matches!(spec.region, Region::All) || spec.atoms.is_some() || spec.dimensionality() != 2 {
         return Err(MsdError::Invalid("δ·D from all atoms needs every atom (Region::All, no mask) and d = 2".into()));
     }
     if !(area_a2 > 0.0 && area_a2.is_finite()) {
         return Err(MsdError::Invalid(format!("boundary area {area_a2} Å² must be positive")));
     }
+    if !(volume_per_atom_a3 > 0.0 && volume_per_atom_a3.is_finite()) {
+        return Err(MsdError::Invalid(format!("volume per atom {volume_per_atom_a3} Å³ must be positive")));
+    }
     let r = diffusion(fr, spec, window_ps, blocks)?;
-    let k = fr.n_atoms as f64 / area_a2;
+    let k = volume_per_atom_a3 * fr.n_atoms as f64 / area_a2;
     Ok(Estimate { value: k * r.d_inst_a2_ps.value, std_error: k * r.d_inst_a2_ps.std_error })
 }
 
@@ -745,8 +758,9 @@ mod tests {
         assert!(w.increment_a2.abs() < 0.05, "{w:?}");
     }
 
-    /// M of N atoms diffuse with D in-plane (a slab), the rest only vibrate: δ·D = M D / A for a
-    /// boundary area A, whatever slab width one would have chosen.
+    /// M of N atoms diffuse with D in-plane (a slab), the rest only vibrate: the diffusing layer
+    /// holds M Ω of volume over the boundary area A, so it is δ = M Ω / A thick and δ·D = M Ω D / A,
+    /// whatever slab width one would have chosen.
     #[test]
     fn delta_d_from_all_atoms() {
         let (n, m, frames, dt, d) = (500, 100, 1200, 0.5, 0.02);
@@ -760,10 +774,12 @@ mod tests {
         let fr = Frames { n_atoms: n, positions: &pos, dt_ps: dt };
         let area = 800.0;
         let s = MsdSpec { max_lag: 100, ..spec([true, true, false]) };
-        let e = delta_d_all_atoms(&fr, &s, area, (10.0, 50.0), 4).unwrap();
-        let truth = m as f64 * d / area;
+        let omega = 12.0;
+        let e = delta_d_all_atoms(&fr, &s, area, omega, (10.0, 50.0), 4).unwrap();
+        let truth = m as f64 * omega * d / area;
         assert!((e.value - truth).abs() < 3.0 * e.std_error && e.std_error < 0.2 * truth, "{e:?} vs {truth}");
+        assert!(delta_d_all_atoms(&fr, &s, area, 0.0, (10.0, 50.0), 4).is_err());
         let slab = MsdSpec { atoms: Some((0..n).map(|i| i < m).collect()), ..s };
-        assert!(delta_d_all_atoms(&fr, &slab, area, (10.0, 50.0), 4).is_err());
+        assert!(delta_d_all_atoms(&fr, &slab, area, omega, (10.0, 50.0), 4).is_err());
     }
 }

@@ -140,7 +140,9 @@ pub(super) fn analyse(
             // δ·D_gb from all atoms over both boundaries' area (no slab width).
             let every = MsdSpec { region: Region::All, ..slab.clone() };
             let area = 2.0 * md.sys.bx.len[0] * md.sys.bx.len[1];
-            let dd = delta_d_all_atoms(&fr, &every, area, (w[0], w[1]), a.blocks).map_err(err)?;
+            // the volume per atom of the (NVT) box
+            let omega = md.sys.bx.len[0] * md.sys.bx.len[1] * md.sys.bx.len[2] / n as f64;
+            let dd = delta_d_all_atoms(&fr, &every, area, omega, (w[0], w[1]), a.blocks).map_err(err)?;
             delta_d_all = Some(Est { value: dd.value * 1e-18, std_error: dd.std_error * 1e-18 });
             for (sp, mask) in &masks {
                 let spec = MsdSpec { atoms: mask.clone(), ..slab.clone() };
