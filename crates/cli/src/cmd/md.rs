@@ -66,13 +66,23 @@ pub enum Cmd {
     /// Runs are checkpointed: rerunning the same command reuses finished runs and resumes an
     /// interrupted one. See docs/diffusion.md for every key.
     ///
+    /// With --export-lammps DIR nothing is run: for every system and temperature, DIR/TAG_TK/ gets
+    /// the LAMMPS data file (the relaxed structure with the study's initial velocities; grain B as
+    /// types 3, 4), the input deck doing the same NPT and NVT runs with the same potential, step
+    /// and damping times, and analyse.sh, the `sinter md msd` command with the study's analysis.
+    ///
     /// Example: sinter md diffusion examples/md/gb-diffusion-quick.toml --json
+    ///          sinter md diffusion examples/md/gb-diffusion-paper.toml --export-lammps lammps-paper
     Diffusion {
         /// The study's TOML file.
         config: PathBuf,
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// Write the LAMMPS data files, input decks and analysis commands of the study's runs into
+        /// this directory instead of running them.
+        #[arg(long, value_name = "DIR")]
+        export_lammps: Option<PathBuf>,
     },
     #[command(verbatim_doc_comment)]
     /// Relax a perfect cubic crystal to zero pressure: lattice constant and cohesive energy;
@@ -214,7 +224,29 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
             );
             ctx.report(&text, &serde_json::to_value(&summary)?);
         }
-        Cmd::Diffusion { config, threads } => {
+        Cmd::Diffusion { config, threads, export_lammps: Some(dir) } => {
+            let _ = threads;
+            let mut progress = |m: &str| ctx.progress(m);
+            let runs = sinterscale_md::study::export_lammps(&config, &dir, &mut progress)?;
+            let mut text = format!("LAMMPS decks for {} runs in {}\n", runs.len(), dir.display());
+            for r in &runs {
+                text.push_str(&format!(
+                    "  {} {} K: {} atoms, {} NPT + {} NVT steps, dump every {}: {}\n",
+                    r.system,
+                    r.t_k,
+                    r.atoms,
+                    r.npt_steps,
+                    r.nvt_steps,
+                    r.dump_every,
+                    r.dir.join("in.lammps").display()
+                ));
+            }
+            text.push_str(
+                "run each with `lmp -in in.lammps` (or `mpirun -np N lmp -in in.lammps`) in its directory, then `sh analyse.sh`\n",
+            );
+            ctx.report(&text, &serde_json::json!({ "export_lammps": dir, "runs": runs }));
+        }
+        Cmd::Diffusion { config, threads, export_lammps: None } => {
             let go = || -> Result<sinterscale_md::study::StudySummary> {
                 let mut progress = |m: &str| ctx.progress(m);
                 Ok(sinterscale_md::study::run_file(&config, &mut progress)?)

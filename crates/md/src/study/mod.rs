@@ -22,11 +22,13 @@
 
 mod analysis;
 mod config;
+mod export;
 mod report;
 mod results;
 mod runs;
 
 pub use config::{load, AnalysisConfig, BicrystalConfig, BulkConfig, CardConfig, DriftMode, MdConfig, StudyConfig};
+pub use export::ExportedRun;
 pub use report::{FitRow, StudySummary};
 pub use results::{Est, GbInfo, RunResult, ScanRow, Series};
 
@@ -71,13 +73,10 @@ pub fn run_file(file: &Path, progress: &mut dyn FnMut(&str)) -> Result<StudySumm
     run_study(&cfg, file, progress)
 }
 
-/// Runs a checked study config; `file` locates relative paths and names the config in outputs.
-pub fn run_study(cfg: &StudyConfig, file: &Path, progress: &mut dyn FnMut(&str)) -> Result<StudySummary, MdError> {
-    check(cfg, file)?;
+/// The potential of a checked study config (relative to the config, or under the shared
+/// potentials), bound to the B2 types, and the B2 reference (a0, E_coh).
+fn potential_of(cfg: &StudyConfig, file: &Path) -> Result<(std::path::PathBuf, std::sync::Arc<crate::force::Eam>, f64, f64), MdError> {
     let base = file.parent().unwrap_or(Path::new("."));
-    let out = base.join(&cfg.output);
-    std::fs::create_dir_all(out.join("runs")).map_err(|e| io_err(&out, e))?;
-    std::fs::create_dir_all(out.join("structures")).map_err(|e| io_err(&out, e))?;
     let pot = sinterscale_core::config::resolve(base, &cfg.potential, Some("potentials"));
     if !pot.exists() {
         return Err(Checker::new(file)
@@ -93,6 +92,41 @@ pub fn run_study(cfg: &StudyConfig, file: &Path, progress: &mut dyn FnMut(&str))
     }
     let eam = b2_potential(EamTables::read(&pot)?)?;
     let (a0, e_coh) = b2_reference(&eam, 2.83)?;
+    Ok((pot, eam, a0, e_coh))
+}
+
+/// `sinter md diffusion CONFIG --export-lammps DIR` ([`export`]): the LAMMPS data file, input deck
+/// and analysis command of every run of the study in `DIR/TAG_TK/`, without running the MD (a
+/// bicrystal's relaxed structure is taken from the study's cache in OUTPUT/structures, or made
+/// and cached first).
+pub fn export_lammps(file: &Path, dir: &Path, progress: &mut dyn FnMut(&str)) -> Result<Vec<ExportedRun>, MdError> {
+    let cfg = load(file)?;
+    check(&cfg, file)?;
+    let (pot, eam, a0, e_coh) = potential_of(&cfg, file)?;
+    let out = file.parent().unwrap_or(Path::new(".")).join(&cfg.output);
+    std::fs::create_dir_all(out.join("structures")).map_err(|e| io_err(&out, e))?;
+    let mut systems = Vec::new();
+    for name in &cfg.systems {
+        match kind_of(name).map_err(MdError::Invalid)? {
+            Kind::Boundary(b) => {
+                let (sys, info) = structure(&cfg, &b, &out, &eam, a0, e_coh, progress)?;
+                systems.push((name.clone(), sys, Some(info)));
+            }
+            Kind::Bulk => systems.push((name.clone(), bulk_system(&cfg, &eam, a0)?, None)),
+        }
+    }
+    let elements: Vec<String> = eam.tables.elements.iter().map(|e| e.name.clone()).collect();
+    export::export(&cfg, file, dir, &pot, &elements, &systems, progress)
+}
+
+/// Runs a checked study config; `file` locates relative paths and names the config in outputs.
+pub fn run_study(cfg: &StudyConfig, file: &Path, progress: &mut dyn FnMut(&str)) -> Result<StudySummary, MdError> {
+    check(cfg, file)?;
+    let base = file.parent().unwrap_or(Path::new("."));
+    let out = base.join(&cfg.output);
+    std::fs::create_dir_all(out.join("runs")).map_err(|e| io_err(&out, e))?;
+    std::fs::create_dir_all(out.join("structures")).map_err(|e| io_err(&out, e))?;
+    let (_, eam, a0, e_coh) = potential_of(cfg, file)?;
     progress(&format!("B2 reference: a0 = {a0:.6} Å, E_coh = {e_coh:.6} eV/atom"));
     let statics = if cfg.static_properties {
         let el = crate::elastic::elastic_constants(&eam, a0, 1e-4)?;
