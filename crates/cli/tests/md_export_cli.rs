@@ -8,17 +8,10 @@ use sinterscale_md::io::read_lammps_data;
 use std::path::Path;
 use std::process::Command;
 
+/// The shared directory when it holds the NiAl potential (else the test is skipped, saying so).
 fn shared() -> Option<std::path::PathBuf> {
-    let p = std::env::var("SINTERSCALE_SHARED")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|_| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared"));
-    let pot = p.join("potentials/Mishin-Ni-Al-2009.eam.alloy");
-    if pot.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} is missing (set SINTERSCALE_SHARED)", pot.display());
-        None
-    }
+    sinterscale_core::test_support::shared_file(sinterscale_core::test_support::NIAL_POTENTIAL)
+        .map(|_| sinterscale_core::config::shared_dir())
 }
 
 const STUDY: &str = r#"
