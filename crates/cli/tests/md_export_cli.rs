@@ -4,6 +4,7 @@
 //! planes), grain B as types 3 and 4, initial velocities at exactly the run's temperature, and the
 //! study's step, ensembles, damping times and lengths in steps.
 
+use sinterscale_md::gb::planes_from_grains;
 use sinterscale_md::io::read_lammps_data;
 use std::path::Path;
 use std::process::Command;
@@ -71,6 +72,13 @@ fn the_exported_lammps_decks_hold_the_studys_runs() {
             assert_eq!(sys.typ[i] >= 2, g == 1, "atom {}", sys.id[i]);
         }
         assert!((sys.type_mass[0] - sys.type_mass[2]).abs() < 1e-12 && (sys.type_mass[1] - sys.type_mass[3]).abs() < 1e-12);
+        // what `sinter md msd --grain-b-types 3,4` locates in this structure are the study's planes
+        let z: Vec<f64> = sys.x.iter().map(|p| p[2]).collect();
+        let is_b: Vec<bool> = sys.typ.iter().map(|&t| t >= 2).collect();
+        let found = planes_from_grains(&z, &is_b, sys.bx.lo[2], sys.bx.len[2]).unwrap();
+        let mut want: Vec<f64> = planes.iter().map(|z| z.rem_euclid(box_a[2])).collect();
+        want.sort_by(f64::total_cmp);
+        assert!(found.iter().zip(&want).all(|(a, b)| (a - b).abs() < 1e-6), "planes {found:?} vs the study's {want:?}");
         // the study's Maxwell–Boltzmann draw, rescaled to T exactly (3N − 3 degrees of freedom)
         assert!((sys.temperature() / t - 1.0).abs() < 1e-9, "T {} vs {t}", sys.temperature());
         let deck = std::fs::read_to_string(run.join("in.lammps")).unwrap();
@@ -94,11 +102,8 @@ fn the_exported_lammps_decks_hold_the_studys_runs() {
             "{pc}"
         );
         let script = std::fs::read_to_string(run.join("analyse.sh")).unwrap();
-        let z = planes.iter().map(|z| format!("{z:.4}")).collect::<Vec<_>>().join(",");
-        assert!(
-            script.contains(&format!("--plane-z {z} ")) && script.contains("--grain-b-types 3,4") && script.contains("--blocks 3"),
-            "{script}"
-        );
+        // The planes are located from the grain types in the dump (NPT moves them), not given.
+        assert!(!script.contains("--plane-z") && script.contains("--grain-b-types 3,4") && script.contains("--blocks 3"), "{script}");
     }
     // a study config error is reported as for a run
     std::fs::write(d.join("bad.toml"), STUDY.replace("blocks = 3", "blocks = 3\ncolour = 1")).unwrap();

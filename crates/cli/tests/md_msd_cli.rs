@@ -132,6 +132,45 @@ fn recovers_a_known_boundary_diffusivity_from_a_lammps_dump_with_sliding_grains(
     assert!(slide > 3.0, "the grains did slide: {slide} Å");
 }
 
+/// Without --plane-z, grain B's types locate the planes at the first frame: midway between the
+/// grains' facing layers, at 9.5 and 10.5 Å (29.5 and 30.5 Å) with 0.15 Å of vibration, so
+/// within 0.2 Å (≈ 4 sd of the midpoint of the two extreme atoms of 25) of 10 and 30 Å.
+#[test]
+fn the_grain_types_locate_the_boundary_planes() {
+    let dir = tempfile::tempdir().unwrap();
+    let (paths, _) = write_dumps(dir.path(), 1000, 9);
+    let p: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
+    let args = [
+        "md",
+        "msd",
+        &p[0],
+        &p[1],
+        "--timestep-fs",
+        "2",
+        "--grain-b-types",
+        "3,4",
+        "--slab-width-nm",
+        "0.2",
+        "--interior-distance-a",
+        "4",
+        "--json",
+    ];
+    let (ok, out, err) = sinter(&args, dir.path());
+    assert!(ok, "{err}");
+    let j: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(j["planes_from"], "grain types");
+    let planes: Vec<f64> = j["planes_z_a"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert!(planes.len() == 2 && (planes[0] - 10.0).abs() < 0.2 && (planes[1] - 30.0).abs() < 0.2, "{planes:?}");
+    let s = &j["series"][0];
+    let ci = [s["d_gb_ci95_m2_s"][0].as_f64().unwrap(), s["d_gb_ci95_m2_s"][1].as_f64().unwrap()];
+    assert!(ci[0] <= D * 1e-8 && D * 1e-8 <= ci[1], "95 % interval {ci:?} misses {}", D * 1e-8);
+    // A type the dump does not hold leaves one grain: no interface, refused with the reason.
+    let mut bad = args.to_vec();
+    bad[7] = "7";
+    let (ok, _, err) = sinter(&bad, dir.path());
+    assert!(!ok && err.contains("--grain-b-types") && err.contains("interfaces"), "{err}");
+}
+
 #[test]
 fn bad_dumps_and_arguments_are_refused_with_the_reason() {
     let dir = tempfile::tempdir().unwrap();
@@ -142,6 +181,7 @@ fn bad_dumps_and_arguments_are_refused_with_the_reason() {
         (vec!["md", "msd", &p, "--timestep-fs", "2", "--plane-z", "10,30", "--window", "5"], "--window `5`"),
         (vec!["md", "msd", &p, "--timestep-fs", "2", "--plane-z", "10,30", "--species", "Ni"], "NAME=TYPE"),
         (vec!["md", "msd", "missing.dump", "--timestep-fs", "2", "--plane-z", "10"], "missing.dump"),
+        (vec!["md", "msd", &p, "--timestep-fs", "2"], "--grain-b-types"),
     ] {
         let (ok, _, err) = sinter(&args, dir.path());
         assert!(!ok && err.contains(want), "{args:?}: {err}");

@@ -216,27 +216,75 @@ pub fn dz_periodic(z: f64, c: f64, lz: f64) -> f64 {
 /// grain and the lowest atom of the upper grain within ±8 Å of the guess.
 pub fn locate_boundaries(sys: &System, grain_of_id: &[u8], guess: [f64; 2]) -> [f64; 2] {
     let lz = sys.bx.len[2];
+    let z: Vec<f64> = sys.x.iter().map(|p| p[2]).collect();
     let mut out = guess;
     for (k, &c) in guess.iter().enumerate() {
         let lower = if k == 0 { 0u8 } else { 1u8 };
-        let (mut top_lower, mut bottom_upper) = (f64::NEG_INFINITY, f64::INFINITY);
-        for i in 0..sys.len() {
-            let d = dz_periodic(sys.x[i][2], c, lz);
-            if d.abs() > 8.0 {
-                continue;
-            }
-            let g = grain_of_id[(sys.id[i] - 1) as usize];
-            if g == lower && d < 2.0 {
-                top_lower = top_lower.max(d);
-            } else if g != lower && d > -2.0 {
-                bottom_upper = bottom_upper.min(d);
-            }
-        }
-        if top_lower.is_finite() && bottom_upper.is_finite() {
-            out[k] = c + 0.5 * (top_lower + bottom_upper);
+        let upper: Vec<bool> = sys.id.iter().map(|&id| grain_of_id[(id - 1) as usize] != lower).collect();
+        if let Some(zb) = refine_plane(&z, &upper, c, lz) {
+            out[k] = zb;
         }
     }
     out
+}
+
+/// One boundary plane refined from grain labels: the midpoint between the highest atom of the
+/// grain below (`upper[i]` false) and the lowest atom of the grain above within ±8 Å of the guess
+/// `c` (z periodic in `lz`; the atoms more than 2 Å on the wrong side are ignored, so a rough
+/// interface does not pull the plane). `None` when either side has no atom there.
+pub fn refine_plane(z: &[f64], upper: &[bool], c: f64, lz: f64) -> Option<f64> {
+    let (mut top_lower, mut bottom_upper) = (f64::NEG_INFINITY, f64::INFINITY);
+    for (&zi, &up) in z.iter().zip(upper) {
+        let d = dz_periodic(zi, c, lz);
+        if d.abs() > 8.0 {
+            continue;
+        }
+        if !up && d < 2.0 {
+            top_lower = top_lower.max(d);
+        } else if up && d > -2.0 {
+            bottom_upper = bottom_upper.min(d);
+        }
+    }
+    (top_lower.is_finite() && bottom_upper.is_finite()).then(|| c + 0.5 * (top_lower + bottom_upper))
+}
+
+/// The boundary planes of a bicrystal whose grains are known per atom (`is_b`), for a box
+/// periodic in z from `z_lo` over `lz`: the z profile in bins of about 2 Å (more than any B2
+/// interplanar spacing, so no bin inside a grain is empty) labelled by its majority grain; every
+/// change of label between neighbouring occupied bins is an interface, refined by
+/// [`refine_plane`]. A periodic bicrystal has two; an error names the count when the grains do not
+/// form two slabs along z.
+pub fn planes_from_grains(z: &[f64], is_b: &[bool], z_lo: f64, lz: f64) -> Result<Vec<f64>, String> {
+    if !(lz > 0.0 && lz.is_finite()) || z.is_empty() {
+        return Err("no atoms, or no z period, to locate the planes in".into());
+    }
+    let nb = ((lz / 2.0).floor() as usize).max(2);
+    let w = lz / nb as f64;
+    let mut count = vec![[0usize; 2]; nb];
+    for (&zi, &b) in z.iter().zip(is_b) {
+        let k = (((zi - z_lo).rem_euclid(lz) / w) as usize).min(nb - 1);
+        count[k][usize::from(b)] += 1;
+    }
+    let occupied: Vec<(usize, bool)> = (0..nb).filter(|&k| count[k][0] + count[k][1] > 0).map(|k| (k, count[k][1] > count[k][0])).collect();
+    let mut planes = Vec::new();
+    for (j, &(k, b)) in occupied.iter().enumerate() {
+        let (_, b1) = occupied[(j + 1) % occupied.len()];
+        if b1 != b {
+            // Guess: the top edge of the lower bin (the gap to the next occupied bin is < 8 Å).
+            let guess = z_lo + (k + 1) as f64 * w;
+            let upper: Vec<bool> = is_b.iter().map(|&x| x == b1).collect();
+            let zb = refine_plane(z, &upper, guess, lz).unwrap_or(guess);
+            planes.push(z_lo + (zb - z_lo).rem_euclid(lz));
+        }
+    }
+    if planes.len() != 2 {
+        return Err(format!(
+            "the grain types do not form two slabs along z: {} interfaces found (a periodic bicrystal has 2)",
+            planes.len()
+        ));
+    }
+    planes.sort_by(f64::total_cmp);
+    Ok(planes)
 }
 
 #[cfg(test)]
@@ -277,6 +325,40 @@ mod tests {
         for k in 0..2 {
             assert!(dz_periodic(z[k], b.boundary_z[k], b.box_lengths[2]).abs() < 1.5, "{z:?} vs {:?}", b.boundary_z);
         }
+    }
+
+    /// The planes found from the grain labels alone (no guess), as `sinter md msd` does for a
+    /// LAMMPS dump, are the planes refined from the builder's guesses: the same atoms decide both.
+    #[test]
+    fn planes_from_grain_labels_match_the_refined_builder_planes() {
+        for name in ["[100-110]", "[100-111]", "[110-111]"] {
+            let mut spec = BicrystalSpec::new(name, 2.8319899).unwrap();
+            spec.grain_thickness = 12.0;
+            let b = build(&spec).unwrap();
+            let lz = b.box_lengths[2];
+            let z: Vec<f64> = b.positions.iter().map(|p| p[2]).collect();
+            let is_b: Vec<bool> = b.grain.iter().map(|&g| g == 1).collect();
+            let found = planes_from_grains(&z, &is_b, 0.0, lz).unwrap();
+            let mut want: Vec<f64> = (0..2)
+                .map(|k| {
+                    let upper: Vec<bool> = b.grain.iter().map(|&g| g != k as u8).collect();
+                    refine_plane(&z, &upper, b.boundary_z[k], lz).unwrap().rem_euclid(lz)
+                })
+                .collect();
+            want.sort_by(f64::total_cmp);
+            for k in 0..2 {
+                assert!(dz_periodic(found[k], want[k], lz).abs() < 1e-9, "{name}: {found:?} vs {want:?}");
+            }
+            // A shift of the whole bicrystal along z (the box origin moves with it) moves the planes by as much.
+            let zs: Vec<f64> = z.iter().map(|v| v + 7.3).collect();
+            let moved = planes_from_grains(&zs, &is_b, 7.3, lz).unwrap();
+            for k in 0..2 {
+                assert!(dz_periodic(moved[k], found[k] + 7.3, lz).abs() < 1e-9, "{name}: {moved:?}");
+            }
+        }
+        // One grain only: no interface, and the error says so.
+        let err = planes_from_grains(&[1.0, 3.0, 5.0, 7.0], &[false; 4], 0.0, 8.0).unwrap_err();
+        assert!(err.contains("0 interfaces"), "{err}");
     }
 
     /// A perfect crystal split into "two grains" of the same orientation has γ = 0 against the

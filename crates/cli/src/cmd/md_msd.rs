@@ -8,6 +8,7 @@ use sinterscale_core::io::Table;
 use sinterscale_core::units::a2_ps_to_m2_s;
 use sinterscale_md::boundary_diffusion::{analyse_boundary, BoundarySpec, GrainsBy, Window};
 use sinterscale_md::dump::read_dumps;
+use sinterscale_md::gb::planes_from_grains;
 use sinterscale_md::msd::{local_log_slope, Frames, Regime};
 use std::path::PathBuf;
 
@@ -16,7 +17,8 @@ use std::path::PathBuf;
 /// Reads `dump custom` text files (gzip too) with `id type` and `xu yu zu`, or `x y z` (or
 /// `xs ys zs`) with `ix iy iz`; several files are joined in order (a repeated first frame is
 /// kept once). The boundary is flat and normal to z: give its plane (one boundary) or both
-/// planes of a periodic bicrystal, at the first frame. Atoms of the slab |z − z_gb| < δ/2 at each
+/// planes of a periodic bicrystal, at the first frame, or give grain B's types and the two
+/// planes are located at the first frame from the grains (midway between them). Atoms of the slab |z − z_gb| < δ/2 at each
 /// time origin count, in-plane (d = 2), each referred to the drift of its grain (grains by the
 /// planes, or by types with --grain-b-types), measured from the atoms farther than
 /// --interior-distance-a from the planes. D comes from the lags where the MSD is linear
@@ -25,7 +27,7 @@ use std::path::PathBuf;
 /// has the column, else per --species.
 ///
 /// Example: sinter md msd gb.dump.gz --timestep-fs 2 --plane-z 25.1,75.3 --json
-///          sinter md msd seg1.dump seg2.dump --timestep-fs 1 --plane-z 40 --grain-b-types 3,4 --species Ni=1,3 --species Al=2,4
+///          sinter md msd seg1.dump seg2.dump --timestep-fs 1 --grain-b-types 3,4 --species Ni=1,3 --species Al=2,4
 #[derive(clap::Args)]
 #[command(verbatim_doc_comment)]
 pub struct Args {
@@ -36,7 +38,8 @@ pub struct Args {
     #[arg(long)]
     pub timestep_fs: f64,
     /// Boundary plane(s) z at the first frame, Å: one, or two for a periodic bicrystal.
-    #[arg(long, value_delimiter = ',', required = true)]
+    /// Without it, --grain-b-types locates the two planes of a periodic bicrystal.
+    #[arg(long, value_delimiter = ',')]
     pub plane_z: Vec<f64>,
     /// Slab width δ, nm (the same δ enters the DEM's D_eff).
     #[arg(long, default_value_t = 0.5)]
@@ -45,6 +48,7 @@ pub struct Args {
     #[arg(long, default_value_t = 8.0)]
     pub interior_distance_a: f64,
     /// Types of grain B (comma-separated); without it, grains are split by the planes.
+    /// Without --plane-z, the planes are located from these types at the first frame.
     #[arg(long, value_delimiter = ',')]
     pub grain_b_types: Option<Vec<u32>>,
     /// A species series NAME=TYPE[,TYPE...] (repeatable); default: by the dump's `element` column.
@@ -103,6 +107,9 @@ pub fn run(a: Args, ctx: &Ctx) -> Result<()> {
             _ => bail!("--window `{}`: expected `auto` or `T0,T1` in ps with 0 < T0 < T1", a.window),
         }
     };
+    if a.plane_z.is_empty() && a.grain_b_types.is_none() {
+        bail!("give the boundary planes (--plane-z Z[,Z2]) or grain B's types (--grain-b-types T[,T...]) to locate them");
+    }
     let mut species = parse_species(&a.species)?;
     let t = read_dumps(&a.dumps)?;
     if t.n_frames() < 3 {
@@ -139,8 +146,20 @@ pub fn run(a: Args, ctx: &Ctx) -> Result<()> {
         }
     }
     let n_frames_mean = |d: usize| t.box_len.iter().map(|b| b[d]).sum::<f64>() / nf as f64;
+    let (planes, planes_from) = match (&a.grain_b_types, a.plane_z.is_empty()) {
+        (Some(b), true) => {
+            // At the first frame, the box it was written in: a barostat may have moved the planes
+            // since the structure the run started from.
+            let z: Vec<f64> = t.positions[..t.n_atoms()].iter().map(|p| p[2]).collect();
+            let is_b: Vec<bool> = t.types.iter().map(|ty| b.contains(ty)).collect();
+            let planes = planes_from_grains(&z, &is_b, t.box_lo[0][2], t.box_len[0][2])
+                .map_err(|e| anyhow::anyhow!("{}: --grain-b-types {b:?}: {e}", a.dumps[0].display()))?;
+            (planes, "grain types")
+        }
+        _ => (a.plane_z.clone(), "given"),
+    };
     let spec = BoundarySpec {
-        planes_z_a: a.plane_z.clone(),
+        planes_z_a: planes.clone(),
         box_z_a: n_frames_mean(2),
         area_a2: n_frames_mean(0) * n_frames_mean(1),
         slab_width_a: a.slab_width_nm * 10.0,
@@ -191,6 +210,8 @@ pub fn run(a: Args, ctx: &Ctx) -> Result<()> {
         "frame_interval_ps": dt_ps,
         "run_ps": run_ps,
         "slab_atoms_first_origin": r.slab_atoms_first_origin,
+        "planes_z_a": planes,
+        "planes_from": planes_from,
         "window_ps": [r.choice.window_ps.0, r.choice.window_ps.1],
         "regime": regime,
         "local_slope_range": [r.choice.slope_range.0, r.choice.slope_range.1],
@@ -203,9 +224,10 @@ pub fn run(a: Args, ctx: &Ctx) -> Result<()> {
         "delta_d_gb_all_atoms_std_error_m3_s": m3(r.delta_d_all_a3_ps.std_error),
         "grain_sliding_a": r.grain_sliding_a,
     });
+    let planes_text: Vec<String> = planes.iter().map(|z| format!("{z:.2}")).collect();
     let mut text = format!(
-        "{} atoms, {} frames every {dt_ps} ps ({run_ps:.1} ps); {} atoms in the slab at the first origin\nwindow [{:.2}, {:.2}] ps: {regime} (local slope {:.2}–{:.2}, MSD increment {:.2} Å²)\n",
-        r.atoms, r.frames, r.slab_atoms_first_origin, r.choice.window_ps.0, r.choice.window_ps.1, r.choice.slope_range.0, r.choice.slope_range.1, r.choice.increment_a2
+        "{} atoms, {} frames every {dt_ps} ps ({run_ps:.1} ps); planes z = {} Å ({planes_from}); {} atoms in the slab at the first origin\nwindow [{:.2}, {:.2}] ps: {regime} (local slope {:.2}–{:.2}, MSD increment {:.2} Å²)\n",
+        r.atoms, r.frames, planes_text.join(", "), r.slab_atoms_first_origin, r.choice.window_ps.0, r.choice.window_ps.1, r.choice.slope_range.0, r.choice.slope_range.1, r.choice.increment_a2
     );
     for s in &r.series {
         text.push_str(&format!(

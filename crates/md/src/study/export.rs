@@ -140,15 +140,14 @@ pub(super) fn export(
             );
             atomic_write(&run.join("in.lammps"), deck.as_bytes())?;
             let analyse = match (&kind, gb) {
-                (Kind::Boundary(_), Some(g)) => {
+                (Kind::Boundary(_), Some(_)) => {
                     let a = &cfg.analysis;
                     let base = sys0.type_names.len();
                     let grain_b: Vec<String> = (base + 1..=2 * base).map(|k| k.to_string()).collect();
                     let mut cmd = format!(
-                        "sinter md msd traj.dump.gz --timestep-fs {} --plane-z {} --slab-width-nm {} --interior-distance-a {} \
+                        "sinter md msd traj.dump.gz --timestep-fs {} --slab-width-nm {} --interior-distance-a {} \
                          --grain-b-types {} --blocks {} --origin-every-ps {} --tolerance {}",
                         m.dt_fs,
-                        g.boundary_z_a.iter().map(|z| format!("{z:.4}")).collect::<Vec<_>>().join(","),
                         a.slab_width_nm,
                         a.interior_distance_a,
                         grain_b.join(","),
@@ -164,8 +163,9 @@ pub(super) fn export(
                     }
                     cmd.push_str(" --json > msd.json");
                     let script = format!(
-                        "#!/bin/sh\n# The study's analysis of this run's LAMMPS dump (boundary planes at the relaxed structure's\n\
-                         # z; grain B = types {}): D_gb with its standard error, the lag window and its regime, δ·D.\n\
+                        "#!/bin/sh\n# The study's analysis of this run's LAMMPS dump (grain B = types {}; the boundary planes are\n\
+                         # located from the grains at the first frame, after the NPT equilibration moved them):\n\
+                         # D_gb with its standard error, the lag window and its regime, δ·D.\n\
                          cd \"$(dirname \"$0\")\" || exit 1\n{cmd}\n",
                         grain_b.join(", ")
                     );
