@@ -245,7 +245,7 @@ pub fn refine_plane(z: &[f64], upper: &[bool], c: f64, lz: f64) -> Option<f64> {
             bottom_upper = bottom_upper.min(d);
         }
     }
-    (top_lower.is_finite() && bottom_upper.is_finite()).then(|| c + 0.5 * (top_lower + bottom_upper))
+    (top_lower.is_finite() && bottom_upper.is_finite()).then_some(c + 0.5 * (top_lower + bottom_upper))
 }
 
 /// The boundary planes of a bicrystal whose grains are known per atom (`is_b`), for a box

@@ -12,6 +12,13 @@ use sinterscale_md::minimize::{minimize, BoxRelax, MinSettings};
 use std::path::PathBuf;
 use std::sync::Arc;
 
+/// `--engine` of `sinter md diffusion`.
+#[derive(Clone, Copy, Debug, PartialEq, clap::ValueEnum)]
+pub enum EngineArg {
+    Sinterscale,
+    Lammps,
+}
+
 #[derive(Subcommand)]
 pub enum Cmd {
     #[command(verbatim_doc_comment)]
@@ -71,8 +78,13 @@ pub enum Cmd {
     /// types 3, 4), the input deck doing the same NPT and NVT runs with the same potential, step
     /// and damping times, and analyse.sh, the `sinter md msd` command with the study's analysis.
     ///
+    /// With --engine lammps the same decks run on LAMMPS (--lammps CMD, $SINTERSCALE_LAMMPS, or
+    /// lmp on the PATH), one run after another in OUT/lammps/runs/, and the dumps go through the
+    /// study's own analysis: OUT/lammps/ gets the same d_per_t.csv, summary, plot and card.
+    ///
     /// Example: sinter md diffusion examples/md/gb-diffusion-quick.toml --json
     ///          sinter md diffusion examples/md/gb-diffusion-paper.toml --export-lammps lammps-paper
+    ///          sinter md diffusion examples/md/gb-diffusion-paper.toml --engine lammps --lammps "mpirun -np 8 lmp"
     Diffusion {
         /// The study's TOML file.
         config: PathBuf,
@@ -81,8 +93,15 @@ pub enum Cmd {
         threads: Option<usize>,
         /// Write the LAMMPS data files, input decks and analysis commands of the study's runs into
         /// this directory instead of running them.
-        #[arg(long, value_name = "DIR")]
+        #[arg(long, value_name = "DIR", conflicts_with = "engine")]
         export_lammps: Option<PathBuf>,
+        /// The MD engine: sinterscale's own, or LAMMPS on the exported decks.
+        #[arg(long, value_enum)]
+        engine: Option<EngineArg>,
+        /// How to start LAMMPS for --engine lammps (e.g. "mpirun -np 8 lmp"; default:
+        /// $SINTERSCALE_LAMMPS, else lmp, lmp_serial or lmp_mpi on the PATH).
+        #[arg(long, value_name = "CMD", requires = "engine")]
+        lammps: Option<String>,
     },
     #[command(verbatim_doc_comment)]
     /// Relax a perfect cubic crystal to zero pressure: lattice constant and cohesive energy;
@@ -224,7 +243,7 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
             );
             ctx.report(&text, &serde_json::to_value(&summary)?);
         }
-        Cmd::Diffusion { config, threads, export_lammps: Some(dir) } => {
+        Cmd::Diffusion { config, threads, export_lammps: Some(dir), .. } => {
             let _ = threads;
             let mut progress = |m: &str| ctx.progress(m);
             let runs = sinterscale_md::study::export_lammps(&config, &dir, &mut progress)?;
@@ -246,10 +265,22 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
             );
             ctx.report(&text, &serde_json::json!({ "export_lammps": dir, "runs": runs }));
         }
-        Cmd::Diffusion { config, threads, export_lammps: None } => {
+        Cmd::Diffusion { config, threads, export_lammps: None, engine, lammps } => {
+            use sinterscale_md::study::{Engine, LammpsCommand};
+            let engine = match engine.unwrap_or(EngineArg::Sinterscale) {
+                EngineArg::Sinterscale => {
+                    anyhow::ensure!(lammps.is_none(), "--lammps CMD goes with --engine lammps");
+                    Engine::Native
+                }
+                EngineArg::Lammps => {
+                    let cmd = LammpsCommand::find(lammps.as_deref())?;
+                    ctx.progress(&format!("LAMMPS: `{}` (from {})", cmd.argv.join(" "), cmd.found_by));
+                    Engine::Lammps(cmd)
+                }
+            };
             let go = || -> Result<sinterscale_md::study::StudySummary> {
                 let mut progress = |m: &str| ctx.progress(m);
-                Ok(sinterscale_md::study::run_file(&config, &mut progress)?)
+                Ok(sinterscale_md::study::run_file_with(&config, &engine, &mut progress)?)
             };
             let s = match threads {
                 Some(n) => {

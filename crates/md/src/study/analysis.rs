@@ -5,22 +5,22 @@
 use super::config::{max_lag_ps, DriftMode, StudyConfig};
 use super::results::{Est, GbInfo, RunResult, Series, WindowInfo};
 use super::{tag, Kind};
-use crate::dynamics::Md;
 use crate::gb::{dz_periodic, locate_boundaries, B2_SPECIES};
 use crate::msd::{
     delta_d_all_atoms, diffusion, diffusion_auto, diffusion_fixed, AutoDiffusion, Drift, Frames, MsdSpec, Regime, Region, BOUNDARY,
 };
+use crate::system::System;
 use crate::MdError;
 use sinterscale_core::io::Table;
 use sinterscale_core::units::a2_ps_to_m2_s;
 use std::path::Path;
 
 /// Atom masks (by id order) of the species: all, Ni, Al.
-fn species_masks(md: &Md) -> Vec<(String, Option<Vec<bool>>)> {
-    let order = md.sys.id_order();
+fn species_masks(sys: &System) -> Vec<(String, Option<Vec<bool>>)> {
+    let order = sys.id_order();
     let mut v = vec![("all".to_string(), None)];
     for (t, s) in B2_SPECIES.iter().enumerate() {
-        v.push((s.to_string(), Some(order.iter().map(|&i| md.sys.typ[i] == t as u32).collect())));
+        v.push((s.to_string(), Some(order.iter().map(|&i| sys.typ[i] == t as u32).collect())));
     }
     v
 }
@@ -31,7 +31,7 @@ pub(super) fn analyse(
     name: &str,
     kind: &Kind,
     t: f64,
-    md: &Md,
+    sys: &System,
     gb: Option<&GbInfo>,
     frames: &[[f64; 3]],
     n: usize,
@@ -50,8 +50,8 @@ pub(super) fn analyse(
         }
     };
     let stride = ((a.origin_every_ps / cfg.md.sample_every_ps).round() as usize).max(1);
-    let lz = md.sys.bx.len[2];
-    let masks = species_masks(md);
+    let lz = sys.bx.len[2];
+    let masks = species_masks(sys);
     let mut series = Vec::new();
     let mut table = Table::new(vec!["lag_ps".to_string()]);
     let mut curves: Vec<Vec<f64>> = Vec::new();
@@ -89,7 +89,7 @@ pub(super) fn analyse(
             // Boundary planes at the start of production: the relaxed ones scaled with the box,
             // refined from the grain labels.
             let f0: Vec<[f64; 3]> = frames[..n].to_vec();
-            let mut s0 = md.sys.clone();
+            let mut s0 = sys.clone();
             let order = s0.id_order();
             for (k, &i) in order.iter().enumerate() {
                 s0.x[i] = f0[k];
@@ -139,9 +139,9 @@ pub(super) fn analyse(
             window_info = Some(info("gb all", &reference));
             // δ·D_gb from all atoms over both boundaries' area (no slab width).
             let every = MsdSpec { region: Region::All, ..slab.clone() };
-            let area = 2.0 * md.sys.bx.len[0] * md.sys.bx.len[1];
+            let area = 2.0 * sys.bx.len[0] * sys.bx.len[1];
             // the volume per atom of the (NVT) box
-            let omega = md.sys.bx.len[0] * md.sys.bx.len[1] * md.sys.bx.len[2] / n as f64;
+            let omega = sys.bx.len[0] * sys.bx.len[1] * sys.bx.len[2] / n as f64;
             let dd = delta_d_all_atoms(&fr, &every, area, omega, (w[0], w[1]), a.blocks).map_err(err)?;
             delta_d_all = Some(Est { value: dd.value * 1e-18, std_error: dd.std_error * 1e-18 });
             for (sp, mask) in &masks {
@@ -280,7 +280,7 @@ pub(super) fn analyse(
         window_ps: w,
         blocks: a.blocks,
         boundary_z_a: boundary_z,
-        box_a: md.sys.bx.len,
+        box_a: sys.bx.len,
         mean_temperature_k: f64::NAN,
         grain_sliding_a: sliding,
         vacancy_fraction,
@@ -293,6 +293,7 @@ pub(super) fn analyse(
         wall_s: 0.0,
         md: cfg.md.clone(),
         analysis: cfg.analysis.clone(),
+        engine: None,
     })
 }
 

@@ -64,7 +64,6 @@ fn lammps_system(sys0: &System, gb: Option<&GbInfo>, t: f64, seed: u64) -> Syste
 
 /// Writes the decks of every run of `cfg` into `dir` (the structures come from the study's cache,
 /// relaxed first if needed); `pot` is the resolved potential file.
-#[allow(clippy::too_many_arguments)]
 pub(super) fn export(
     cfg: &StudyConfig,
     file: &Path,
@@ -74,6 +73,31 @@ pub(super) fn export(
     systems: &[(String, System, Option<GbInfo>)],
     progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<ExportedRun>, MdError> {
+    let mut out = Vec::new();
+    for (name, sys0, gb) in systems {
+        for &t in &cfg.temperatures_k {
+            let run = dir.join(format!("{}_{:.0}K", tag(name), t));
+            let r = write_run(cfg, file, &run, pot, elements, name, sys0, gb.as_ref(), t)?;
+            progress(&format!("{name} {t} K: LAMMPS data and deck in {} ({} atoms)", run.display(), r.atoms));
+            out.push(r);
+        }
+    }
+    Ok(out)
+}
+
+/// Writes one run's `system.data`, `in.lammps` and (bicrystal) `analyse.sh` into `run`.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn write_run(
+    cfg: &StudyConfig,
+    file: &Path,
+    run: &Path,
+    pot: &Path,
+    elements: &[String],
+    name: &str,
+    sys0: &System,
+    gb: Option<&GbInfo>,
+    t: f64,
+) -> Result<ExportedRun, MdError> {
     let m = &cfg.md;
     let dt_ps = m.dt_fs / 1000.0;
     let npt_steps = (m.equilibration_ps / dt_ps).round() as u64;
@@ -81,111 +105,104 @@ pub(super) fn export(
     let frames = (m.production_ps / m.sample_every_ps).round() as u64;
     let nvt_steps = frames * dump_every;
     let pot = std::fs::canonicalize(pot).unwrap_or_else(|_| pot.to_path_buf());
-    let mut out = Vec::new();
-    for (name, sys0, gb) in systems {
-        let kind = kind_of(name).map_err(MdError::Invalid)?;
-        for &t in &cfg.temperatures_k {
-            let run = dir.join(format!("{}_{:.0}K", tag(name), t));
-            std::fs::create_dir_all(&run).map_err(|e| io_err(&run, e))?;
-            let sys = lammps_system(sys0, gb.as_ref(), t, m.seed);
-            let title = format!("sinterscale md diffusion --export-lammps: {name} at {t} K ({})", file.display());
-            write_lammps_data(&run.join("system.data"), &sys, &title)?;
-            // pair_coeff maps every type to its element (grain B's types 3, 4 to Ni, Al again)
-            let map: Vec<&str> = sys.type_names.iter().map(String::as_str).collect();
-            for e in &map {
-                if !elements.iter().any(|x| x == e) {
-                    return Err(MdError::Invalid(format!("{name}: species {e} is not in the potential {}", pot.display())));
-                }
-            }
-            let deck = format!(
-                "# Written by `sinter md diffusion --export-lammps` ({version}) from {cfg_file}:\n\
-                 # {name} at {t} K, {atoms} atoms: NPT (Nosé–Hoover, anisotropic, 0 bar) for {eq} ps, then NVT for\n\
-                 # {prod} ps with unwrapped positions dumped every {sample} ps; the potential, step, damping times,\n\
-                 # skin and initial velocities of sinterscale's run (docs/diffusion.md, LAMMPS interoperation).\n\
-                 # Run:      lmp -in in.lammps        (or: mpirun -np N lmp -in in.lammps)\n\
-                 # Analyse:  sh analyse.sh            (sinter md msd on traj.dump.gz)\n\
-                 units           metal\n\
-                 atom_style      atomic\n\
-                 boundary        p p p\n\
-                 atom_modify     map array\n\
-                 read_data       system.data\n\
-                 pair_style      eam/alloy\n\
-                 pair_coeff      * * {pot} {map}\n\
-                 neighbor        {skin} bin\n\
-                 neigh_modify    every 1 delay 0 check yes\n\
-                 timestep        {dt}\n\
-                 thermo_style    custom step temp press pe lx ly lz\n\
-                 thermo          {thermo}\n\
-                 fix             eq all npt temp {t} {t} {tdamp} aniso 0.0 0.0 {pdamp}\n\
-                 run             {npt_steps}\n\
-                 unfix           eq\n\
-                 reset_timestep  0\n\
-                 fix             prod all nvt temp {t} {t} {tdamp}\n\
-                 dump            traj all custom {dump_every} traj.dump.gz id type element xu yu zu\n\
-                 dump_modify     traj element {map} sort id\n\
-                 run             {nvt_steps}\n",
-                version = env!("CARGO_PKG_VERSION"),
-                cfg_file = file.display(),
-                atoms = sys.len(),
-                eq = m.equilibration_ps,
-                prod = m.production_ps,
-                sample = m.sample_every_ps,
-                pot = pot.display(),
-                map = map.join(" "),
-                skin = m.skin_a,
-                dt = dt_ps,
-                thermo = (npt_steps / 10).max(1),
-                tdamp = m.tdamp_ps,
-                pdamp = m.pdamp_ps,
-            );
-            atomic_write(&run.join("in.lammps"), deck.as_bytes())?;
-            let analyse = match (&kind, gb) {
-                (Kind::Boundary(_), Some(_)) => {
-                    let a = &cfg.analysis;
-                    let base = sys0.type_names.len();
-                    let grain_b: Vec<String> = (base + 1..=2 * base).map(|k| k.to_string()).collect();
-                    let mut cmd = format!(
-                        "sinter md msd traj.dump.gz --timestep-fs {} --slab-width-nm {} --interior-distance-a {} \
-                         --grain-b-types {} --blocks {} --origin-every-ps {} --tolerance {}",
-                        m.dt_fs,
-                        a.slab_width_nm,
-                        a.interior_distance_a,
-                        grain_b.join(","),
-                        a.blocks,
-                        a.origin_every_ps,
-                        a.slope_tolerance
-                    );
-                    if let Some(w) = a.window_ps {
-                        cmd.push_str(&format!(" --window {},{}", w[0], w[1]));
-                    }
-                    if let Some(l) = a.max_lag_ps {
-                        cmd.push_str(&format!(" --max-lag-ps {l}"));
-                    }
-                    cmd.push_str(" --json > msd.json");
-                    let script = format!(
-                        "#!/bin/sh\n# The study's analysis of this run's LAMMPS dump (grain B = types {}; the boundary planes are\n\
-                         # located from the grains at the first frame, after the NPT equilibration moved them):\n\
-                         # D_gb with its standard error, the lag window and its regime, δ·D.\n\
-                         cd \"$(dirname \"$0\")\" || exit 1\n{cmd}\n",
-                        grain_b.join(", ")
-                    );
-                    atomic_write(&run.join("analyse.sh"), script.as_bytes())?;
-                    Some(cmd)
-                }
-                _ => None,
-            };
-            progress(&format!("{name} {t} K: LAMMPS data and deck in {} ({} atoms)", run.display(), sys.len()));
-            out.push(ExportedRun {
-                system: name.clone(),
-                t_k: t,
-                dir: run.clone(),
-                atoms: sys.len(),
-                npt_steps,
-                nvt_steps,
-                dump_every,
-                analyse,
-            });
+    let kind = kind_of(name).map_err(MdError::Invalid)?;
+    std::fs::create_dir_all(run).map_err(|e| io_err(run, e))?;
+    let sys = lammps_system(sys0, gb, t, m.seed);
+    let title = format!("sinterscale md diffusion --export-lammps: {name} at {t} K ({})", file.display());
+    write_lammps_data(&run.join("system.data"), &sys, &title)?;
+    // pair_coeff maps every type to its element (grain B's types 3, 4 to Ni, Al again)
+    let map: Vec<&str> = sys.type_names.iter().map(String::as_str).collect();
+    for e in &map {
+        if !elements.iter().any(|x| x == e) {
+            return Err(MdError::Invalid(format!("{name}: species {e} is not in the potential {}", pot.display())));
         }
     }
-    Ok(out)
+    let deck = format!(
+        "# Written by `sinter md diffusion --export-lammps` ({version}) from {cfg_file}:\n\
+         # {name} at {t} K, {atoms} atoms: NPT (Nosé–Hoover, anisotropic, 0 bar) for {eq} ps, then NVT for\n\
+         # {prod} ps with unwrapped positions dumped every {sample} ps; the potential, step, damping times,\n\
+         # skin and initial velocities of sinterscale's run (docs/diffusion.md, LAMMPS interoperation).\n\
+         # Run:      lmp -in in.lammps        (or: mpirun -np N lmp -in in.lammps)\n\
+         # Analyse:  sh analyse.sh            (sinter md msd on traj.dump.gz)\n\
+         units           metal\n\
+         atom_style      atomic\n\
+         boundary        p p p\n\
+         atom_modify     map array\n\
+         read_data       system.data\n\
+         pair_style      eam/alloy\n\
+         pair_coeff      * * {pot} {map}\n\
+         neighbor        {skin} bin\n\
+         neigh_modify    every 1 delay 0 check yes\n\
+         timestep        {dt}\n\
+         thermo_style    custom step temp press pe lx ly lz\n\
+         thermo          {thermo}\n\
+         fix             eq all npt temp {t} {t} {tdamp} aniso 0.0 0.0 {pdamp}\n\
+         run             {npt_steps}\n\
+         unfix           eq\n\
+         reset_timestep  0\n\
+         thermo          {dump_every}\n\
+         fix             prod all nvt temp {t} {t} {tdamp}\n\
+         dump            traj all custom {dump_every} traj.dump.gz id type element xu yu zu\n\
+         dump_modify     traj element {map} sort id\n\
+         run             {nvt_steps}\n",
+        version = env!("CARGO_PKG_VERSION"),
+        cfg_file = file.display(),
+        atoms = sys.len(),
+        eq = m.equilibration_ps,
+        prod = m.production_ps,
+        sample = m.sample_every_ps,
+        pot = pot.display(),
+        map = map.join(" "),
+        skin = m.skin_a,
+        dt = dt_ps,
+        thermo = (npt_steps / 100).max(1),
+        tdamp = m.tdamp_ps,
+        pdamp = m.pdamp_ps,
+    );
+    atomic_write(&run.join("in.lammps"), deck.as_bytes())?;
+    let analyse = match (&kind, gb) {
+        (Kind::Boundary(_), Some(_)) => {
+            let a = &cfg.analysis;
+            let base = sys0.type_names.len();
+            let grain_b: Vec<String> = (base + 1..=2 * base).map(|k| k.to_string()).collect();
+            let mut cmd = format!(
+                "sinter md msd traj.dump.gz --timestep-fs {} --slab-width-nm {} --interior-distance-a {} \
+                 --grain-b-types {} --blocks {} --origin-every-ps {} --tolerance {}",
+                m.dt_fs,
+                a.slab_width_nm,
+                a.interior_distance_a,
+                grain_b.join(","),
+                a.blocks,
+                a.origin_every_ps,
+                a.slope_tolerance
+            );
+            if let Some(w) = a.window_ps {
+                cmd.push_str(&format!(" --window {},{}", w[0], w[1]));
+            }
+            if let Some(l) = a.max_lag_ps {
+                cmd.push_str(&format!(" --max-lag-ps {l}"));
+            }
+            cmd.push_str(" --json > msd.json");
+            let script = format!(
+                "#!/bin/sh\n# The study's analysis of this run's LAMMPS dump (grain B = types {}; the boundary planes are\n\
+                 # located from the grains at the first frame, after the NPT equilibration moved them):\n\
+                 # D_gb with its standard error, the lag window and its regime, δ·D.\n\
+                 cd \"$(dirname \"$0\")\" || exit 1\n{cmd}\n",
+                grain_b.join(", ")
+            );
+            atomic_write(&run.join("analyse.sh"), script.as_bytes())?;
+            Some(cmd)
+        }
+        _ => None,
+    };
+    Ok(ExportedRun {
+        system: name.to_string(),
+        t_k: t,
+        dir: run.to_path_buf(),
+        atoms: sys.len(),
+        npt_steps,
+        nvt_steps,
+        dump_every,
+        analyse,
+    })
 }

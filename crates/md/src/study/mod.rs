@@ -23,18 +23,21 @@
 mod analysis;
 mod config;
 mod export;
+mod lammps;
 mod report;
 mod results;
 mod runs;
 
 pub use config::{load, AnalysisConfig, BicrystalConfig, BulkConfig, CardConfig, DriftMode, MdConfig, StudyConfig};
 pub use export::ExportedRun;
+pub use lammps::LammpsCommand;
 pub use report::{FitRow, StudySummary};
 pub use results::{Est, GbInfo, RunResult, ScanRow, Series};
 
 use crate::bicrystal::parse_boundary;
 use crate::eam::EamTables;
 use crate::gb::{b2_potential, b2_reference};
+use crate::system::System;
 use crate::MdError;
 use config::check;
 use report::finish;
@@ -119,14 +122,47 @@ pub fn export_lammps(file: &Path, dir: &Path, progress: &mut dyn FnMut(&str)) ->
     export::export(&cfg, file, dir, &pot, &elements, &systems, progress)
 }
 
+/// Which MD engine runs a study's runs.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Engine {
+    /// sinterscale's own (checkpointed; `OUTPUT/runs/`).
+    Native,
+    /// An external LAMMPS on the exported decks (`OUTPUT/lammps/`: runs, D per T, fits, card).
+    Lammps(LammpsCommand),
+}
+
 /// Runs a checked study config; `file` locates relative paths and names the config in outputs.
 pub fn run_study(cfg: &StudyConfig, file: &Path, progress: &mut dyn FnMut(&str)) -> Result<StudySummary, MdError> {
+    run_study_with(cfg, file, &Engine::Native, progress)
+}
+
+/// Runs (or resumes) the study of a config file on the given engine.
+pub fn run_file_with(file: &Path, engine: &Engine, progress: &mut dyn FnMut(&str)) -> Result<StudySummary, MdError> {
+    let cfg = load(file)?;
+    run_study_with(&cfg, file, engine, progress)
+}
+
+/// [`run_study`] on the given engine. The LAMMPS engine writes its runs and results under
+/// `OUTPUT/lammps/` and shares the relaxed structures of `OUTPUT/structures/`, so the two
+/// engines' results of one study sit side by side.
+pub fn run_study_with(cfg: &StudyConfig, file: &Path, engine: &Engine, progress: &mut dyn FnMut(&str)) -> Result<StudySummary, MdError> {
     check(cfg, file)?;
     let base = file.parent().unwrap_or(Path::new("."));
-    let out = base.join(&cfg.output);
+    let structures_out = base.join(&cfg.output);
+    let out = match engine {
+        Engine::Native => structures_out.clone(),
+        Engine::Lammps(_) => structures_out.join("lammps"),
+    };
     std::fs::create_dir_all(out.join("runs")).map_err(|e| io_err(&out, e))?;
-    std::fs::create_dir_all(out.join("structures")).map_err(|e| io_err(&out, e))?;
-    let (_, eam, a0, e_coh) = potential_of(cfg, file)?;
+    std::fs::create_dir_all(structures_out.join("structures")).map_err(|e| io_err(&structures_out, e))?;
+    let (pot, eam, a0, e_coh) = potential_of(cfg, file)?;
+    let elements: Vec<String> = eam.tables.elements.iter().map(|e| e.name.clone()).collect();
+    // One run on the chosen engine: sinterscale's (checkpointed) or LAMMPS's deck.
+    let run_one =
+        |name: &str, kind: &Kind, t: f64, sys0: &System, gb: Option<&GbInfo>, dir: &Path, progress: &mut dyn FnMut(&str)| match engine {
+            Engine::Native => one_run(cfg, name, kind, t, sys0, gb, &eam, dir, &out, progress),
+            Engine::Lammps(lmp) => lammps::lammps_run(cfg, file, lmp, &pot, &elements, name, kind, t, sys0, gb, dir, &out, progress),
+        };
     progress(&format!("B2 reference: a0 = {a0:.6} Å, E_coh = {e_coh:.6} eV/atom"));
     let statics = if cfg.static_properties {
         let el = crate::elastic::elastic_constants(&eam, a0, 1e-4)?;
@@ -151,7 +187,7 @@ pub fn run_study(cfg: &StudyConfig, file: &Path, progress: &mut dyn FnMut(&str))
         let kind = kind_of(name).map_err(MdError::Invalid)?;
         let (sys0, gb) = match &kind {
             Kind::Boundary(b) => {
-                let (sys, info) = structure(cfg, b, &out, &eam, a0, e_coh, progress)?;
+                let (sys, info) = structure(cfg, b, &structures_out, &eam, a0, e_coh, progress)?;
                 structures.push(info.clone());
                 (sys, Some(info))
             }
@@ -175,7 +211,7 @@ pub fn run_study(cfg: &StudyConfig, file: &Path, progress: &mut dyn FnMut(&str))
                         runs.push(r);
                     } else {
                         progress(&format!("{name} {t} K: finished earlier, re-analysing its frames with the new [analysis]"));
-                        let mut r2 = one_run(cfg, name, &kind, t, &sys0, gb.as_ref(), &eam, &dir, &out, progress)?;
+                        let mut r2 = run_one(name, &kind, t, &sys0, gb.as_ref(), &dir, progress)?;
                         r2.wall_s = r.wall_s;
                         r2.mean_temperature_k = r.mean_temperature_k;
                         r2.npt_mean_box_a = r.npt_mean_box_a;
@@ -187,7 +223,7 @@ pub fn run_study(cfg: &StudyConfig, file: &Path, progress: &mut dyn FnMut(&str))
                     continue;
                 }
             }
-            let r = one_run(cfg, name, &kind, t, &sys0, gb.as_ref(), &eam, &dir, &out, progress)?;
+            let r = run_one(name, &kind, t, &sys0, gb.as_ref(), &dir, progress)?;
             write_json(&done, &r)?;
             runs.push(r);
         }

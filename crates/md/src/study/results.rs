@@ -84,6 +84,9 @@ pub struct RunResult {
     /// stored frames; a changed `[md]` is refused).
     pub md: MdConfig,
     pub analysis: AnalysisConfig,
+    /// The engine that ran the MD when not sinterscale's own (`lammps (CMD)`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub engine: Option<String>,
 }
 
 /// The relaxed bicrystal kept between runs.

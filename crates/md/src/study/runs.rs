@@ -289,7 +289,7 @@ pub(super) fn one_run(
     sinterscale_core::progress::finish(&nvt_task);
     let mean_t = if sums.temp_n == 0 { md.sys.temperature() } else { sums.temp_sum / sums.temp_n as f64 };
     progress(&format!("{label}: analysing {} frames", frames.len() / n));
-    let mut r = analyse(cfg, name, kind, t, &md, gb, &frames, n, out, progress)?;
+    let mut r = analyse(cfg, name, kind, t, &md.sys, gb, &frames, n, out, progress)?;
     r.mean_temperature_k = mean_t;
     r.wall_s = start.elapsed().as_secs_f64();
     r.npt_box_samples = sums.box_n;
