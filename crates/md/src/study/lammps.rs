@@ -203,13 +203,23 @@ pub(super) fn lammps_run(
             .spawn()
             .map_err(|e| MdError::Invalid(format!("{label}: LAMMPS `{}` does not start: {e}", lmp.argv.join(" "))))?;
         let task = format!("{label} LAMMPS");
+        // A progress line every 10 % of the steps (the native runs write one per checkpoint),
+        // and the live progress bar on a terminal.
+        let mut reported = 0;
         let status = loop {
             if let Some(s) = child.try_wait().map_err(|e| io_err(dir, e))? {
                 break s;
             }
             std::thread::sleep(std::time::Duration::from_millis(500));
             if let Ok(log) = std::fs::read_to_string(&log_path) {
-                sinterscale_core::progress::advance(&task, steps_done(&log, run.npt_steps) as f64, total as f64, "steps");
+                let done = steps_done(&log, run.npt_steps);
+                sinterscale_core::progress::advance(&task, done as f64, total as f64, "steps");
+                let tenth = (10 * done / total.max(1)) as usize;
+                if tenth > reported && tenth < 10 {
+                    reported = tenth;
+                    let stage = if done <= run.npt_steps { "equilibration (NPT)" } else { "production (NVT)" };
+                    progress(&format!("{label}: LAMMPS {stage}, {} % of {total} steps", 10 * tenth));
+                }
             }
         };
         sinterscale_core::progress::finish(&task);
