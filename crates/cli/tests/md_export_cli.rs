@@ -9,39 +9,16 @@ use sinterscale_md::io::read_lammps_data;
 use std::path::Path;
 use std::process::Command;
 
-/// The shared directory when it holds the NiAl potential (else the test is skipped, saying so).
-fn shared() -> Option<std::path::PathBuf> {
-    sinterscale_core::test_support::shared_file(sinterscale_core::test_support::NIAL_POTENTIAL)
-        .map(|_| sinterscale_core::config::shared_dir())
-}
-
-const STUDY: &str = r#"
-potential = "Mishin-Ni-Al-2009.eam.alloy"
-output = "study"
-systems = ["[100-110]"]
-temperatures_k = [1573, 1673]
-static_properties = false
-[md]
-dt_fs = 2.0
-equilibration_ps = 2.0
-production_ps = 6.0
-sample_every_ps = 0.1
-tdamp_ps = 0.1
-pdamp_ps = 1.0
-[bicrystal]
-grain_thickness_a = 15.0
-translation_grid = [2, 1]
-[analysis]
-slab_width_nm = 0.5
-blocks = 3
-"#;
+mod common;
+use common::{shared, tiny_study};
 
 #[test]
 fn the_exported_lammps_decks_hold_the_studys_runs() {
     let Some(sh) = shared() else { return };
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    std::fs::write(d.join("study.toml"), STUDY).unwrap();
+    let study = tiny_study("Mishin-Ni-Al-2009.eam.alloy", "1573, 1673", 6.0);
+    std::fs::write(d.join("study.toml"), &study).unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_sinter"))
         .args(["md", "diffusion", "study.toml", "--export-lammps", "lmp", "--json"])
         .current_dir(d)
@@ -106,7 +83,7 @@ fn the_exported_lammps_decks_hold_the_studys_runs() {
         assert!(!script.contains("--plane-z") && script.contains("--grain-b-types 3,4") && script.contains("--blocks 3"), "{script}");
     }
     // a study config error is reported as for a run
-    std::fs::write(d.join("bad.toml"), STUDY.replace("blocks = 3", "blocks = 3\ncolour = 1")).unwrap();
+    std::fs::write(d.join("bad.toml"), study.replace("blocks = 3", "blocks = 3\ncolour = 1")).unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_sinter"))
         .args(["md", "diffusion", "bad.toml", "--export-lammps", "lmp2"])
         .current_dir(d)

@@ -13,39 +13,8 @@
 //! there and then sets `SINTERSCALE_REQUIRE_LAMMPS=1`, so that a missing LAMMPS fails instead of
 //! skipping).
 
-use std::path::Path;
-use std::process::Command;
-
-fn shared() -> Option<std::path::PathBuf> {
-    sinterscale_core::test_support::shared_file(sinterscale_core::test_support::NIAL_POTENTIAL)
-        .map(|_| sinterscale_core::config::shared_dir())
-}
-
-const STUDY: &str = r#"
-potential = "Mishin-Ni-Al-2009.eam.alloy"
-output = "study"
-systems = ["[100-110]"]
-temperatures_k = [1573]
-static_properties = false
-[md]
-dt_fs = 2.0
-equilibration_ps = 2.0
-production_ps = 4.0
-sample_every_ps = 0.1
-tdamp_ps = 0.1
-pdamp_ps = 1.0
-[bicrystal]
-grain_thickness_a = 15.0
-translation_grid = [2, 1]
-[analysis]
-slab_width_nm = 0.5
-blocks = 3
-"#;
-
-fn sinter(args: &[&str], dir: &Path) -> (bool, String, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_sinter")).args(args).current_dir(dir).output().expect("runs sinter");
-    (o.status.success(), String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned())
-}
+mod common;
+use common::{shared, sinter, tiny_study};
 
 fn gb_series(run: &serde_json::Value) -> &serde_json::Value {
     run["series"].as_array().unwrap().iter().find(|s| s["species"] == "all" && s["region"] == "gb").expect("the slab's series")
@@ -65,11 +34,8 @@ fn lammps_and_sinterscale_runs_of_one_study_agree() {
     };
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    std::fs::write(
-        d.join("study.toml"),
-        STUDY.replace("Mishin-Ni-Al-2009.eam.alloy", &sh.join("potentials/Mishin-Ni-Al-2009.eam.alloy").display().to_string()),
-    )
-    .unwrap();
+    let pot = sh.join("potentials/Mishin-Ni-Al-2009.eam.alloy");
+    std::fs::write(d.join("study.toml"), tiny_study(&pot.display().to_string(), "1573", 4.0)).unwrap();
     let (ok, native, err) = sinter(&["md", "diffusion", "study.toml", "--json"], d);
     assert!(ok, "{err}");
     let cmd = lammps.argv.join(" ");

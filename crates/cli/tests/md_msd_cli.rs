@@ -11,7 +11,9 @@ use rand_distr::{Distribution, Normal};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::io::Write;
 use std::path::Path;
-use std::process::Command;
+
+mod common;
+use common::sinter;
 
 const D: f64 = 0.02; // Å²/ps
 const DT_PS: f64 = 0.5; // 250 steps of 2 fs
@@ -79,34 +81,20 @@ fn write_dumps(dir: &Path, frames: usize, seed: u64) -> (Vec<std::path::PathBuf>
     (paths.to_vec(), in_gb.iter().filter(|b| **b).count())
 }
 
-fn sinter(args: &[&str], dir: &Path) -> (bool, String, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_sinter")).args(args).current_dir(dir).output().expect("runs sinter");
-    (o.status.success(), String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned())
+/// `sinter md msd` on the two dumps with the synthetic boundary's slab (0.2 nm) and drift sources
+/// (4 Å), the planes or grains given by `how`, `--json`.
+fn msd(dir: &Path, paths: &[std::path::PathBuf], how: &[&str]) -> (bool, String, String) {
+    let p: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
+    let mut args = vec!["md", "msd", &p[0], &p[1], "--timestep-fs", "2", "--slab-width-nm", "0.2", "--interior-distance-a", "4", "--json"];
+    args.extend_from_slice(how);
+    sinter(&args, dir)
 }
 
 #[test]
 fn recovers_a_known_boundary_diffusivity_from_a_lammps_dump_with_sliding_grains() {
     let dir = tempfile::tempdir().unwrap();
     let (paths, n_gb) = write_dumps(dir.path(), 1000, 7);
-    let p: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
-    let (ok, out, err) = sinter(
-        &[
-            "md",
-            "msd",
-            &p[0],
-            &p[1],
-            "--timestep-fs",
-            "2",
-            "--plane-z",
-            "10,30",
-            "--slab-width-nm",
-            "0.2",
-            "--interior-distance-a",
-            "4",
-            "--json",
-        ],
-        dir.path(),
-    );
+    let (ok, out, err) = msd(dir.path(), &paths, &["--plane-z", "10,30"]);
     assert!(ok, "{err}");
     let j: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(j["frames"], 1000, "the shared frame is kept once");
@@ -139,23 +127,7 @@ fn recovers_a_known_boundary_diffusivity_from_a_lammps_dump_with_sliding_grains(
 fn the_grain_types_locate_the_boundary_planes() {
     let dir = tempfile::tempdir().unwrap();
     let (paths, _) = write_dumps(dir.path(), 1000, 9);
-    let p: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
-    let args = [
-        "md",
-        "msd",
-        &p[0],
-        &p[1],
-        "--timestep-fs",
-        "2",
-        "--grain-b-types",
-        "3,4",
-        "--slab-width-nm",
-        "0.2",
-        "--interior-distance-a",
-        "4",
-        "--json",
-    ];
-    let (ok, out, err) = sinter(&args, dir.path());
+    let (ok, out, err) = msd(dir.path(), &paths, &["--grain-b-types", "3,4"]);
     assert!(ok, "{err}");
     let j: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(j["planes_from"], "grain types");
@@ -165,9 +137,7 @@ fn the_grain_types_locate_the_boundary_planes() {
     let ci = [s["d_gb_ci95_m2_s"][0].as_f64().unwrap(), s["d_gb_ci95_m2_s"][1].as_f64().unwrap()];
     assert!(ci[0] <= D * 1e-8 && D * 1e-8 <= ci[1], "95 % interval {ci:?} misses {}", D * 1e-8);
     // A type the dump does not hold leaves one grain: no interface, refused with the reason.
-    let mut bad = args.to_vec();
-    bad[7] = "7";
-    let (ok, _, err) = sinter(&bad, dir.path());
+    let (ok, _, err) = msd(dir.path(), &paths, &["--grain-b-types", "7"]);
     assert!(!ok && err.contains("--grain-b-types") && err.contains("interfaces"), "{err}");
 }
 
