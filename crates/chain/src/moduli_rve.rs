@@ -29,6 +29,7 @@ use sinterscale_continuum::{
 use sinterscale_core::io::{write_json, Table};
 use sinterscale_core::material::SourceKind;
 use sinterscale_core::plot::{Figure, Series, Style};
+use sinterscale_core::ranks::{Ranks, Single};
 use sinterscale_core::schedule::Schedule;
 use sinterscale_dem::process::rve::{self, RveRunSpec, RveSetup, RveSummary, StressPath};
 use std::path::{Path, PathBuf};
@@ -323,26 +324,30 @@ pub fn run_samples(s: &RveSetup, csv: &Path, opts: &RveStudyOptions, not_before:
     Ok(RunWindows { samples: out.iter().map(|x| rates_at_reference(x, scaling.factor(x.temperature_k))).collect(), t_from, t_to, cut })
 }
 
-/// Runs the study's missing runs: one packing per seed, the paths in parallel (one thread each).
+/// A failed run's error, in its directory (`OUT/<run>/failed.txt`).
+const FAILURE_NOTE: &str = "failed.txt";
+
+/// Runs the study's missing runs that are this rank's: one packing per seed, the paths in
+/// parallel (one thread each).
 fn run_missing(
     s: &RveSetup,
     opts: &RveStudyOptions,
     out: &Path,
+    ranks: &dyn Ranks,
     say: &(dyn Fn(&str) + Sync),
     failures: &mut Vec<FailedRun>,
 ) -> Result<Vec<PackingReport>> {
     let mut packings = Vec::new();
+    let all = s.runs();
+    let missing = |r: &RveRunSpec| {
+        let d = out.join(r.name());
+        !(opts.reuse && d.join("rve.csv").exists() && d.join("summary.json").exists())
+    };
     for &seed in &s.rve.seeds {
-        let todo: Vec<RveRunSpec> = s
-            .runs()
-            .into_iter()
-            .filter(|r| r.seed == seed)
-            .filter(|r| {
-                let d = out.join(r.name());
-                !(opts.reuse && d.join("rve.csv").exists() && d.join("summary.json").exists())
-            })
-            .collect();
-        if todo.is_empty() {
+        let todo: Vec<RveRunSpec> =
+            all.iter().enumerate().filter(|(k, r)| r.seed == seed && ranks.owns(*k) && missing(r)).map(|(_, r)| *r).collect();
+        // rank 0 packs every seed with a missing run, so the report has every packing
+        if todo.is_empty() && !(ranks.is_root() && all.iter().any(|r| r.seed == seed && missing(r))) {
             continue;
         }
         let packed = rayon::ThreadPoolBuilder::new()
@@ -357,6 +362,9 @@ fn run_missing(
             reached_target: packed.reached_target,
             wall_s: packed.wall_s,
         });
+        if todo.is_empty() {
+            continue;
+        }
         // a run that fails (a cell too small for its path's deformation, an instability) is
         // reported by the study and left out of it; the other runs go on
         let next = std::sync::atomic::AtomicUsize::new(0);
@@ -372,10 +380,14 @@ fn run_missing(
                             let w = packed.duplicate(s.source.law.clone());
                             let dir = out.join(spec.name());
                             let _ = std::fs::remove_file(dir.join("summary.json"));
+                            let _ = std::fs::remove_file(dir.join(FAILURE_NOTE));
                             if let Err(e) =
                                 pool.install(|| rve::cycle(s, w, *spec, packed.density, &dir, &mut |m: &str| say(&format!("  {m}"))))
                             {
                                 say(&format!("  {}: failed: {e}", spec.name()));
+                                // for rank 0's report when another rank made the run
+                                let _ =
+                                    std::fs::create_dir_all(&dir).and_then(|()| std::fs::write(dir.join(FAILURE_NOTE), format!("{e}\n")));
                                 failed.lock().expect("failure list").push(FailedRun { name: spec.name(), error: e.to_string() });
                             }
                         }
@@ -608,10 +620,35 @@ impl TableSource {
 /// The whole study into `out`: runs that are not there yet (or all, without reuse) are made
 /// first. `say` gets progress lines.
 pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn(&str) + Sync)) -> Result<RveModuliStudy> {
+    Ok(rve_study_spread(s, opts, out, &Single, say)?.expect("one rank is the root"))
+}
+
+/// [`rve_study`] spread over `ranks` ([`sinterscale_core::ranks`]): each (seed, path, pressure)
+/// run made by one rank, round robin in the study's order (each rank packs the seeds of its runs;
+/// rank 0 packs every seed with a missing run, for the report); then rank 0 reads them all and
+/// writes the study: `None` on the other ranks. A run is deterministic whatever rank or thread
+/// makes it, so the outputs are the serial study's.
+pub fn rve_study_spread(
+    s: &RveSetup,
+    opts: &RveStudyOptions,
+    out: &Path,
+    ranks: &dyn Ranks,
+    say: &(dyn Fn(&str) + Sync),
+) -> Result<Option<RveModuliStudy>> {
     let t0 = std::time::Instant::now();
     std::fs::create_dir_all(out).with_context(|| out.display().to_string())?;
     let mut failed = Vec::new();
-    let packings = run_missing(s, opts, out, say, &mut failed)?;
+    let packings = run_missing(s, opts, out, ranks, say, &mut failed);
+    sinterscale_core::ranks::meet(
+        ranks,
+        "the RVE study's runs",
+        packings.as_ref().map(|_| ()).map_err(|e| anyhow::anyhow!("{e:#}")),
+        anyhow::Error::msg,
+    )?;
+    let packings = packings?;
+    if !ranks.is_root() {
+        return Ok(None);
+    }
     let src = &s.source;
     let t_hold = src.temperature.eval(src.hold.0);
     let r_mean = {
@@ -625,7 +662,11 @@ pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn
         let dir = out.join(spec.name());
         if !dir.join("summary.json").exists() {
             if !failed.iter().any(|f| f.name == spec.name()) {
-                failed.push(FailedRun { name: spec.name(), error: "no summary.json (the run did not finish)".into() });
+                // another rank's failure, from the note it left
+                let error = std::fs::read_to_string(dir.join(FAILURE_NOTE))
+                    .map(|t| t.trim().to_string())
+                    .unwrap_or_else(|_| "no summary.json (the run did not finish)".into());
+                failed.push(FailedRun { name: spec.name(), error });
             }
             continue;
         }
@@ -1085,7 +1126,7 @@ pub fn rve_study(s: &RveSetup, opts: &RveStudyOptions, out: &Path, say: &(dyn Fn
         wall_s: t0.elapsed().as_secs_f64(),
     };
     write_json(&out.join("moduli-rve.json"), &study)?;
-    Ok(study)
+    Ok(Some(study))
 }
 
 /// η_v and η_s over η_ref against density: every RVE run (by path and pressure), the fitted die

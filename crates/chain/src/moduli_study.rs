@@ -16,6 +16,7 @@ use sinterscale_core::config::{load_toml, Checker};
 use sinterscale_core::io::{write_json, Table};
 use sinterscale_core::material::SourceKind;
 use sinterscale_core::plot::{Figure, Series, Style};
+use sinterscale_core::ranks::{Ranks, Single};
 use sinterscale_dem::laws::SinterParams;
 use sinterscale_dem::process::hot_press::{self, SinterSetup};
 use sinterscale_dem::process::rve::{RveSection, RveSetup};
@@ -164,13 +165,25 @@ pub fn load(path: &Path) -> Result<ModuliConfig> {
 /// The study of a config file, die specimen or RVE (with `[rve]`), into `out` (default: the
 /// config's `output`, relative to it): its text report and its JSON summary.
 pub fn run_file_any(path: &Path, out: Option<&Path>, say: &(dyn Fn(&str) + Sync)) -> Result<(String, serde_json::Value)> {
+    Ok(run_file_spread(path, out, &Single, say)?.expect("one rank is the root"))
+}
+
+/// [`run_file_any`] with the runs spread over `ranks` ([`study_spread`],
+/// [`crate::moduli_rve::rve_study_spread`]): the report on rank 0, `None` on the others.
+pub fn run_file_spread(
+    path: &Path,
+    out: Option<&Path>,
+    ranks: &dyn Ranks,
+    say: &(dyn Fn(&str) + Sync),
+) -> Result<Option<(String, serde_json::Value)>> {
     let cfg = load(path)?;
-    let Some(rve) = cfg.rve.clone() else {
-        let s = run_file(path, out, say)?;
-        return Ok((s.text.clone(), serde_json::to_value(&s)?));
-    };
     let base = path.parent().unwrap_or(Path::new("."));
     let out = out.map(Path::to_path_buf).unwrap_or_else(|| base.join(&cfg.output));
+    let Some(rve) = cfg.rve.clone() else {
+        let setup = hot_press::load(&base.join(&cfg.sinter))?;
+        let Some(s) = study_spread(&setup, &cfg, &out, ranks, say)? else { return Ok(None) };
+        return Ok(Some((s.text.clone(), serde_json::to_value(&s)?)));
+    };
     let setup = RveSetup::load(&base.join(&cfg.sinter), rve, path, out.clone())?;
     let opts = crate::moduli_rve::RveStudyOptions {
         window_s: cfg.window_s,
@@ -178,8 +191,8 @@ pub fn run_file_any(path: &Path, out: Option<&Path>, say: &(dyn Fn(&str) + Sync)
         reuse: cfg.reuse,
         parallel_runs: cfg.parallel_runs.unwrap_or(2),
     };
-    let s = crate::moduli_rve::rve_study(&setup, &opts, &out, say)?;
-    Ok((s.text.clone(), serde_json::to_value(&s)?))
+    let Some(s) = crate::moduli_rve::rve_study_spread(&setup, &opts, &out, ranks, say)? else { return Ok(None) };
+    Ok(Some((s.text.clone(), serde_json::to_value(&s)?)))
 }
 
 /// The die-specimen study of a config file into `out` (default: the config's `output`, relative
@@ -229,21 +242,46 @@ pub struct ModuliStudy {
 
 /// The whole study into `out` (runs that are not there yet are made first); `say` gets progress.
 pub fn study(setup: &SinterSetup, cfg: &ModuliConfig, out: &Path, say: &dyn Fn(&str)) -> Result<ModuliStudy> {
+    Ok(study_spread(setup, cfg, out, &Single, say)?.expect("one rank is the root"))
+}
+
+/// [`study`] spread over `ranks` ([`sinterscale_core::ranks`]): each pressure's DEM run made by
+/// one rank (round robin), then rank 0 reads them all and writes the study; `None` on the other
+/// ranks. The outputs are the serial study's: every run is deterministic and read back from its
+/// files on one rank as on several.
+pub fn study_spread(
+    setup: &SinterSetup,
+    cfg: &ModuliConfig,
+    out: &Path,
+    ranks: &dyn Ranks,
+    say: &dyn Fn(&str),
+) -> Result<Option<ModuliStudy>> {
     let runs = setup.runs();
     anyhow::ensure!(!runs.is_empty(), "the sinter config gives no runs");
     let r_mean = {
         let r = &setup.press.packing.radii;
         r.iter().sum::<f64>() / r.len().max(1) as f64
     };
+    // the DEM runs first, each pressure by one rank (all by this process on one rank)
+    let share = || -> Result<()> {
+        for (k, s) in runs.iter().enumerate() {
+            let csv = s.press.out_dir.join("sinter.csv");
+            if ranks.owns(k) && !(cfg.reuse && csv.exists() && s.press.out_dir.join("summary.json").exists()) {
+                say(&format!("moduli: running the DEM at {:.1} MPa into {}", s.pressure.eval(s.hold.0) / 1e6, s.press.out_dir.display()));
+                hot_press::run(s, &mut |m: &str| say(&format!("  {m}")))?;
+            }
+        }
+        Ok(())
+    };
+    sinterscale_core::ranks::meet(ranks, "the moduli study's DEM runs", share(), anyhow::Error::msg)?;
+    if !ranks.is_root() {
+        return Ok(None);
+    }
     let mut per_run = Vec::new();
     let mut windowed = Vec::new();
     for s in &runs {
         let p = s.pressure.eval(s.hold.0);
         let csv = s.press.out_dir.join("sinter.csv");
-        if !(cfg.reuse && csv.exists() && s.press.out_dir.join("summary.json").exists()) {
-            say(&format!("moduli: running the DEM at {:.1} MPa into {}", p / 1e6, s.press.out_dir.display()));
-            hot_press::run(s, &mut |m: &str| say(&format!("  {m}")))?;
-        }
         let samples = run_moduli(s, &csv, cfg.window_s, cfg.min_temperature_k)?;
         let ratios = window_ratios(s, &csv, cfg.min_temperature_k)?;
         let table = sorted_unique(table_samples(&samples));
@@ -444,7 +482,7 @@ pub fn study(setup: &SinterSetup, cfg: &ModuliConfig, out: &Path, say: &dyn Fn(&
         figures: figs,
     };
     write_json(&out.join("moduli.json"), &summary)?;
-    Ok(summary)
+    Ok(Some(summary))
 }
 
 #[cfg(test)]

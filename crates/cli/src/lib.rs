@@ -4,4 +4,6 @@
 //! step rather than a copy of it.
 
 pub mod cmd;
+#[cfg(feature = "mpi")]
+pub mod mpi;
 pub mod output;

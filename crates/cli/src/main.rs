@@ -77,8 +77,31 @@ fn memory_limit(s: &str) -> Result<u64, String> {
     sinterscale_core::limits::parse_bytes(s).ok_or_else(|| format!("`{s}`: expected a byte count such as 64GiB, 500MB or 2e10"))
 }
 
+/// Whether a command spreads its runs over MPI ranks ([`sinterscale_core::ranks`]); the others
+/// are refused under `mpirun -np N` with N > 1, rather than run N times over the same files.
+fn spreads(c: &Command) -> bool {
+    matches!(c, Command::Moduli(_) | Command::Md(cmd::md::Cmd::Diffusion { .. }))
+}
+
 fn main() {
     let cli = Cli::parse();
+    // MPI is started after the arguments parse (so `--help` needs no MPI) and ended by dropping
+    // the session before the process exits
+    #[cfg(feature = "mpi")]
+    let session = match sinterscale_cli::mpi::start() {
+        Ok(s) => Some(s),
+        Err(e) => {
+            eprintln!("error: starting MPI: {e:#}");
+            std::process::exit(1);
+        }
+    };
+    let code = run(cli);
+    #[cfg(feature = "mpi")]
+    drop(session);
+    std::process::exit(code);
+}
+
+fn run(cli: Cli) -> i32 {
     let verbosity = match (cli.quiet, cli.verbose) {
         (true, _) => Verbosity::Quiet,
         (_, true) => Verbosity::Verbose,
@@ -87,6 +110,16 @@ fn main() {
     let ctx = Ctx::new(cli.json, verbosity);
     install_progress(verbosity);
     sinterscale_core::limits::set_memory_limit_bytes(cli.memory_limit);
+    let ranks = sinterscale_core::ranks::current();
+    if ranks.size() > 1 && !spreads(&cli.command) {
+        if ranks.is_root() {
+            ctx.fail(&anyhow::anyhow!(
+                "this command runs on one process; under MPI ({} ranks) only `sinter md diffusion` and `sinter moduli` spread their runs over the ranks (docs/mpi.md)",
+                ranks.size()
+            ));
+        }
+        return 1;
+    }
     let result = match cli.command {
         Command::Run(a) => cmd::run::run(a, &ctx),
         Command::Arrhenius(c) => cmd::arrhenius::run(c, &ctx),
@@ -101,8 +134,11 @@ fn main() {
             Ok(())
         }
     };
-    if let Err(e) = result {
-        ctx.fail(&e);
-        std::process::exit(1);
+    match result {
+        Ok(()) => 0,
+        Err(e) => {
+            ctx.fail(&e);
+            1
+        }
     }
 }

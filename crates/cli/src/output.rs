@@ -141,6 +141,10 @@ impl Ctx {
 
     /// Prints the human-readable text, or the JSON summary with `--json`.
     pub fn report(&self, text: &str, summary: &Value) {
+        // under MPI the study's summary is rank 0's alone (the others return none)
+        if !sinterscale_core::ranks::current().is_root() {
+            return;
+        }
         if self.json {
             println!("{}", serde_json::to_string_pretty(summary).expect("JSON values serialise"));
         } else {
@@ -157,7 +161,12 @@ impl Ctx {
         if self.verbosity == Verbosity::Quiet && !msg.trim_start().starts_with("warning") {
             return;
         }
-        eprint_line(msg);
+        let ranks = sinterscale_core::ranks::current();
+        if ranks.size() > 1 {
+            eprint_line(&format!("{}{msg}", ranks.label()));
+        } else {
+            eprint_line(msg);
+        }
     }
 
     /// Reports an error: the whole cause chain on stderr, and a JSON object on stdout with `--json`.
@@ -173,8 +182,9 @@ impl Ctx {
                 chain.push(s);
             }
         }
-        eprintln!("error: {}", chain.join(": "));
-        if self.json {
+        let ranks = sinterscale_core::ranks::current();
+        eprintln!("{}error: {}", ranks.label(), chain.join(": "));
+        if self.json && ranks.is_root() {
             let kind = e.downcast_ref::<sinterscale_core::InputError>().map(|i| i.kind()).unwrap_or("error");
             println!("{}", serde_json::json!({ "error": chain.join(": "), "kind": kind }));
         }

@@ -17,6 +17,7 @@ pub mod material;
 pub mod moduli_table;
 pub mod plot;
 pub mod progress;
+pub mod ranks;
 pub mod schedule;
 pub mod stats;
 #[cfg(feature = "test-support")]

@@ -245,6 +245,7 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
         }
         Cmd::Diffusion { config, threads, export_lammps: Some(dir), .. } => {
             let _ = threads;
+            one_rank("--export-lammps")?;
             let mut progress = |m: &str| ctx.progress(m);
             let runs = sinterscale_md::study::export_lammps(&config, &dir, &mut progress)?;
             let mut text = format!("LAMMPS decks for {} runs in {}\n", runs.len(), dir.display());
@@ -273,14 +274,19 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
                     Engine::Native
                 }
                 EngineArg::Lammps => {
+                    // (LAMMPS spreads its own runs: --lammps "mpirun -np N lmp")
+                    one_rank("--engine lammps")?;
                     let cmd = LammpsCommand::find(lammps.as_deref())?;
                     ctx.progress(&format!("LAMMPS: `{}` (from {})", cmd.argv.join(" "), cmd.found_by));
                     Engine::Lammps(cmd)
                 }
             };
-            let go = || -> Result<sinterscale_md::study::StudySummary> {
+            // under MPI the temperatures are spread over the ranks and rank 0 writes the study
+            let go = || -> Result<Option<sinterscale_md::study::StudySummary>> {
                 let mut progress = |m: &str| ctx.progress(m);
-                Ok(sinterscale_md::study::run_file_with(&config, &engine, &mut progress)?)
+                let cfg = sinterscale_md::study::load(&config)?;
+                let ranks = sinterscale_core::ranks::current();
+                Ok(sinterscale_md::study::run_study_spread(&cfg, &config, &engine, ranks, &mut progress)?)
             };
             let s = match threads {
                 Some(n) => {
@@ -289,6 +295,7 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
                 }
                 None => go()?,
             };
+            let Some(s) = s else { return Ok(()) };
             let mut text = format!("B2 reference: a0 = {:.6} Å, E_coh = {:.6} eV/atom\n", s.a0_a, s.e_coh_ev);
             if let Some(e) = &s.elastic {
                 text.push_str(&format!(
@@ -394,5 +401,12 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
             ctx.report(&text, &json);
         }
     }
+    Ok(())
+}
+
+/// Refuses an option that does not spread over MPI ranks when there are several.
+fn one_rank(what: &str) -> Result<()> {
+    let n = sinterscale_core::ranks::current().size();
+    anyhow::ensure!(n == 1, "{what} runs on one process, not on {n} MPI ranks (start it without mpirun)");
     Ok(())
 }

@@ -38,7 +38,10 @@ pub fn run(args: Args, ctx: &Ctx) -> Result<()> {
             ctx.progress(m);
         }
     };
-    let (text, json) = sinterscale_chain::moduli_study::run_file_any(&args.config, args.out.as_deref(), &say)?;
-    ctx.report(&text, &json);
+    // under MPI the runs are spread over the ranks and rank 0 writes the study
+    let ranks = sinterscale_core::ranks::current();
+    if let Some((text, json)) = sinterscale_chain::moduli_study::run_file_spread(&args.config, args.out.as_deref(), ranks, &say)? {
+        ctx.report(&text, &json);
+    }
     Ok(())
 }

@@ -44,6 +44,7 @@ use report::finish;
 use runs::{bulk_system, one_run, structure};
 use sinterscale_core::config::Checker;
 use sinterscale_core::io::write_json;
+use sinterscale_core::ranks::{meet, Ranks, Single};
 use sinterscale_core::InputError;
 use std::path::Path;
 
@@ -146,6 +147,22 @@ pub fn run_file_with(file: &Path, engine: &Engine, progress: &mut dyn FnMut(&str
 /// `OUTPUT/lammps/` and shares the relaxed structures of `OUTPUT/structures/`, so the two
 /// engines' results of one study sit side by side.
 pub fn run_study_with(cfg: &StudyConfig, file: &Path, engine: &Engine, progress: &mut dyn FnMut(&str)) -> Result<StudySummary, MdError> {
+    let summary = run_study_spread(cfg, file, engine, &Single, progress)?;
+    Ok(summary.expect("one rank is the root"))
+}
+
+/// [`run_study_with`] spread over `ranks` ([`sinterscale_core::ranks`]): the boundaries are
+/// relaxed and the (system, temperature) runs made each by one rank, round robin in the study's
+/// order, into the same directories as the serial study; then rank 0 reads every run back and
+/// writes the study's outputs. Returns the summary on rank 0, `None` on the others. The runs are
+/// the serial study's bit for bit (each is deterministic and made by one rank), so are the outputs.
+pub fn run_study_spread(
+    cfg: &StudyConfig,
+    file: &Path,
+    engine: &Engine,
+    ranks: &dyn Ranks,
+    progress: &mut dyn FnMut(&str),
+) -> Result<Option<StudySummary>, MdError> {
     check(cfg, file)?;
     let base = file.parent().unwrap_or(Path::new("."));
     let structures_out = base.join(&cfg.output);
@@ -163,8 +180,11 @@ pub fn run_study_with(cfg: &StudyConfig, file: &Path, engine: &Engine, progress:
             Engine::Native => one_run(cfg, name, kind, t, sys0, gb, &eam, dir, &out, progress),
             Engine::Lammps(lmp) => lammps::lammps_run(cfg, file, lmp, &pot, &elements, name, kind, t, sys0, gb, dir, &out, progress),
         };
-    progress(&format!("B2 reference: a0 = {a0:.6} Å, E_coh = {e_coh:.6} eV/atom"));
-    let statics = if cfg.static_properties {
+    if ranks.is_root() {
+        progress(&format!("B2 reference: a0 = {a0:.6} Å, E_coh = {e_coh:.6} eV/atom"));
+    }
+    // (rank 0's: they only enter the summary)
+    let statics = if cfg.static_properties && ranks.is_root() {
         let el = crate::elastic::elastic_constants(&eam, a0, 1e-4)?;
         let su = crate::elastic::surface_energies(&eam, a0, e_coh)?;
         progress(&format!(
@@ -180,55 +200,107 @@ pub fn run_study_with(cfg: &StudyConfig, file: &Path, engine: &Engine, progress:
     } else {
         None
     };
+    let kinds: Vec<Kind> = cfg.systems.iter().map(|n| kind_of(n).map_err(MdError::Invalid)).collect::<Result<_, _>>()?;
+    // The runs in the study's order: (system, temperature).
+    let jobs: Vec<(usize, f64)> = (0..cfg.systems.len()).flat_map(|s| cfg.temperatures_k.iter().map(move |&t| (s, t))).collect();
+    let dir_of = |s: usize, t: f64| out.join("runs").join(format!("{}_{:.0}K", tag(&cfg.systems[s]), t));
+    let finished = |s: usize, t: f64| -> Option<RunResult> {
+        let text = std::fs::read_to_string(dir_of(s, t).join("result.json")).ok()?;
+        serde_json::from_str::<RunResult>(&text).ok()
+    };
+    // counted before any rank writes a result (the first meeting comes after)
+    let reused = jobs.iter().filter(|&&(s, t)| finished(s, t).is_some()).count();
+    if ranks.size() > 1 {
+        // each boundary relaxed (and cached) by one rank, so no two relax the same one
+        let mut mine = || -> Result<(), MdError> {
+            for (k, b) in kinds.iter().filter_map(|k| if let Kind::Boundary(b) = k { Some(b) } else { None }).enumerate() {
+                if ranks.owns(k) {
+                    structure(cfg, b, &structures_out, &eam, a0, e_coh, progress)?;
+                }
+            }
+            Ok(())
+        };
+        let mine = mine();
+        meet(ranks, "relaxing the bicrystals", mine, MdError::Invalid)?;
+    }
     let mut structures = Vec::new();
-    let mut runs = Vec::new();
-    let mut reused = 0;
-    for name in &cfg.systems {
-        let kind = kind_of(name).map_err(MdError::Invalid)?;
-        let (sys0, gb) = match &kind {
+    let mut systems = Vec::new();
+    for kind in &kinds {
+        systems.push(match kind {
             Kind::Boundary(b) => {
                 let (sys, info) = structure(cfg, b, &structures_out, &eam, a0, e_coh, progress)?;
                 structures.push(info.clone());
                 (sys, Some(info))
             }
             Kind::Bulk => (bulk_system(cfg, &eam, a0)?, None),
-        };
-        for &t in &cfg.temperatures_k {
-            let dir = out.join("runs").join(format!("{}_{:.0}K", tag(name), t));
-            let done = dir.join("result.json");
-            if let Ok(text) = std::fs::read_to_string(&done) {
-                if let Ok(r) = serde_json::from_str::<RunResult>(&text) {
-                    if r.md != cfg.md {
-                        return Err(MdError::Invalid(format!(
-                            "{} was made with other [md] settings than {}; delete {} or change `output`",
-                            done.display(),
-                            file.display(),
-                            dir.display()
-                        )));
-                    }
-                    if r.analysis == cfg.analysis {
-                        progress(&format!("{name} {t} K: finished earlier, reusing {}", done.display()));
-                        runs.push(r);
-                    } else {
-                        progress(&format!("{name} {t} K: finished earlier, re-analysing its frames with the new [analysis]"));
-                        let mut r2 = run_one(name, &kind, t, &sys0, gb.as_ref(), &dir, progress)?;
-                        r2.wall_s = r.wall_s;
-                        r2.mean_temperature_k = r.mean_temperature_k;
-                        r2.npt_mean_box_a = r.npt_mean_box_a;
-                        r2.npt_box_samples = r.npt_box_samples;
-                        write_json(&done, &r2)?;
-                        runs.push(r2);
-                    }
-                    reused += 1;
-                    continue;
-                }
-            }
-            let r = run_one(name, &kind, t, &sys0, gb.as_ref(), &dir, progress)?;
-            write_json(&done, &r)?;
-            runs.push(r);
-        }
+        });
     }
-    finish(cfg, file, &out, a0, e_coh, structures, runs, reused, statics, progress)
+    let mut made = Vec::new();
+    let mut share = || -> Result<(), MdError> {
+        for (j, &(s, t)) in jobs.iter().enumerate() {
+            if !ranks.owns(j) {
+                continue;
+            }
+            let (name, kind, (sys0, gb)) = (&cfg.systems[s], &kinds[s], &systems[s]);
+            let dir = dir_of(s, t);
+            let done = dir.join("result.json");
+            if let Some(r) = finished(s, t) {
+                if r.md != cfg.md {
+                    return Err(MdError::Invalid(format!(
+                        "{} was made with other [md] settings than {}; delete {} or change `output`",
+                        done.display(),
+                        file.display(),
+                        dir.display()
+                    )));
+                }
+                if r.analysis == cfg.analysis {
+                    progress(&format!("{name} {t} K: finished earlier, reusing {}", done.display()));
+                    made.push((j, r));
+                } else {
+                    progress(&format!("{name} {t} K: finished earlier, re-analysing its frames with the new [analysis]"));
+                    let mut r2 = run_one(name, kind, t, sys0, gb.as_ref(), &dir, progress)?;
+                    r2.wall_s = r.wall_s;
+                    r2.mean_temperature_k = r.mean_temperature_k;
+                    r2.npt_mean_box_a = r.npt_mean_box_a;
+                    r2.npt_box_samples = r.npt_box_samples;
+                    write_json(&done, &r2)?;
+                    made.push((j, r2));
+                }
+                continue;
+            }
+            let r = run_one(name, kind, t, sys0, gb.as_ref(), &dir, progress)?;
+            write_json(&done, &r)?;
+            made.push((j, r));
+        }
+        Ok(())
+    };
+    let share = share();
+    let runs: Vec<RunResult> = if ranks.size() == 1 {
+        share?;
+        made.into_iter().map(|(_, r)| r).collect()
+    } else {
+        meet(ranks, "the MD runs", share, MdError::Invalid)?;
+        if !ranks.is_root() {
+            return Ok(None);
+        }
+        // rank 0 reads back the runs of the others (the JSON round trip is exact: serde_json's
+        // float_roundtrip)
+        let mut made = made.into_iter().peekable();
+        let mut runs = Vec::with_capacity(jobs.len());
+        for (j, &(s, t)) in jobs.iter().enumerate() {
+            if made.peek().is_some_and(|(k, _)| *k == j) {
+                runs.push(made.next().expect("peeked").1);
+            } else {
+                let path = dir_of(s, t).join("result.json");
+                runs.push(
+                    finished(s, t)
+                        .ok_or_else(|| MdError::Invalid(format!("{}: missing or unreadable after its rank finished it", path.display())))?,
+                );
+            }
+        }
+        runs
+    };
+    finish(cfg, file, &out, a0, e_coh, structures, runs, reused, statics, progress).map(Some)
 }
 
 #[cfg(test)]

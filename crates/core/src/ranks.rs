@@ -1,0 +1,143 @@
+//! The processes a sweep of independent runs is spread over: MPI ranks, or this process alone.
+//!
+//! A study made of independent runs (the MD study's temperatures, the moduli studies' pressures
+//! and stress paths) hands run `k` of its list to rank `k mod N` ([`Ranks::owns`]). Every rank
+//! writes the runs it owns into their own directories, as the serial study does, so the ranks
+//! must share a file system (one machine, or a cluster's shared scratch); then all ranks meet
+//! ([`Ranks::failed`]) and rank 0 reads every run back from its files and writes the study's
+//! outputs. The runs are deterministic and each is made by one rank whatever N, so the outputs
+//! are the serial study's, bit for bit. The split is static (round robin in the study's order):
+//! it needs no master rank and no messages but the meetings.
+//!
+//! The transport is not here: the command line installs an MPI one ([`install`]) when it is
+//! built with its `mpi` feature and started by `mpirun`; without it every study sees one rank
+//! ([`Single`]), and libraries and tests never need MPI.
+
+use std::sync::OnceLock;
+
+/// The ranks of a spread sweep. Both collective calls must be made by every rank, in the same
+/// order.
+pub trait Ranks: Send + Sync {
+    /// This process's rank, 0 ≤ rank < size.
+    fn rank(&self) -> usize;
+    /// The number of ranks.
+    fn size(&self) -> usize;
+    /// Collective: every rank says whether its share succeeded; all get back the ranks that
+    /// failed, in increasing order (empty when all succeeded). Also a barrier: the runs every
+    /// rank wrote before the call are on disk for all after it.
+    fn failed(&self, ok: bool) -> Vec<usize>;
+
+    /// Whether run `k` of a sweep is this rank's (round robin).
+    fn owns(&self, k: usize) -> bool {
+        k % self.size().max(1) == self.rank()
+    }
+    /// Rank 0: the one that reads the runs back and writes a study's outputs.
+    fn is_root(&self) -> bool {
+        self.rank() == 0
+    }
+    /// A label for messages: empty with one rank, `rank R/N: ` otherwise.
+    fn label(&self) -> String {
+        if self.size() > 1 {
+            format!("rank {}/{}: ", self.rank(), self.size())
+        } else {
+            String::new()
+        }
+    }
+}
+
+/// This process alone.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Single;
+
+impl Ranks for Single {
+    fn rank(&self) -> usize {
+        0
+    }
+    fn size(&self) -> usize {
+        1
+    }
+    fn failed(&self, ok: bool) -> Vec<usize> {
+        if ok {
+            Vec::new()
+        } else {
+            vec![0]
+        }
+    }
+}
+
+static RANKS: OnceLock<Box<dyn Ranks>> = OnceLock::new();
+
+/// Installs the process's ranks (once, before any study runs; the command line does it under
+/// MPI). Returns false if ranks were installed already.
+pub fn install(r: Box<dyn Ranks>) -> bool {
+    RANKS.set(r).is_ok()
+}
+
+/// The installed ranks, or [`Single`].
+pub fn current() -> &'static dyn Ranks {
+    static SINGLE: Single = Single;
+    match RANKS.get() {
+        Some(r) => r.as_ref(),
+        None => &SINGLE,
+    }
+}
+
+/// The meeting after a rank's share of a sweep: every rank passes its own outcome. Returns `Ok`
+/// when every rank succeeded; otherwise this rank's own error, or, on a rank that succeeded, the
+/// error `other` makes of a line naming the ranks that failed (their messages say why).
+pub fn meet<E>(ranks: &dyn Ranks, what: &str, mine: Result<(), E>, other: impl FnOnce(String) -> E) -> Result<(), E> {
+    let failed = ranks.failed(mine.is_ok());
+    mine?;
+    if failed.is_empty() {
+        return Ok(());
+    }
+    Err(other(format!(
+        "{what}: rank{} {} of {} failed (its messages say why)",
+        if failed.len() > 1 { "s" } else { "" },
+        failed.iter().map(|r| r.to_string()).collect::<Vec<_>>().join(", "),
+        ranks.size()
+    )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Ranks of a sweep that would be spread over `size` processes, seen from `rank` (the
+    /// meetings are not exercised here; the MPI tests of the command line do that).
+    struct Fake(usize, usize);
+    impl Ranks for Fake {
+        fn rank(&self) -> usize {
+            self.0
+        }
+        fn size(&self) -> usize {
+            self.1
+        }
+        fn failed(&self, ok: bool) -> Vec<usize> {
+            if ok {
+                vec![]
+            } else {
+                vec![self.0]
+            }
+        }
+    }
+
+    #[test]
+    fn every_run_has_exactly_one_owner() {
+        for size in 1..6 {
+            for k in 0..23 {
+                let owners = (0..size).filter(|&r| Fake(r, size).owns(k)).count();
+                assert_eq!(owners, 1, "run {k} of {size} ranks");
+            }
+        }
+        assert!((0..9).all(|k| Single.owns(k)));
+    }
+
+    #[test]
+    fn a_failed_share_is_reported() {
+        assert!(meet::<String>(&Single, "x", Ok(()), |m| m).is_ok());
+        assert_eq!(meet(&Single, "x", Err("boom".to_string()), |m| m).unwrap_err(), "boom");
+        assert_eq!(Single.label(), "");
+        assert_eq!(Fake(1, 3).label(), "rank 1/3: ");
+    }
+}
