@@ -1,0 +1,207 @@
+//! The studies spread over MPI ranks (`sinter` built with `--features mpi`, docs/mpi.md), through
+//! the real binary under `mpirun -np 2`: the MD study's temperatures, the die moduli study's
+//! pressures and the RVE study's paths give the serial study's outputs byte for byte (each run is
+//! deterministic and made by one rank; rank 0 reads them back), each rank makes its share, a
+//! failing run fails the job on every rank without a hang, and the commands that do not spread
+//! are refused. Run with
+//!   cargo test --release -p sinterscale-cli --features mpi --test mpi_cli
+//! (`.ci/run` does, after installing Open MPI). `$SINTERSCALE_MPIRUN` names the launcher
+//! (default `mpirun`).
+#![cfg(feature = "mpi")]
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+/// `mpirun -np N sinter ARGS` in `dir` (under `timeout`, so a rank that never meets fails the
+/// test instead of hanging it): (success, stdout, stderr).
+fn mpirun(np: usize, args: &[&str], dir: &Path) -> (bool, String, String) {
+    let launcher = std::env::var("SINTERSCALE_MPIRUN").unwrap_or_else(|_| "mpirun".into());
+    let open_mpi = Command::new(&launcher).arg("--version").output().is_ok_and(|o| String::from_utf8_lossy(&o.stdout).contains("Open MPI"));
+    let mut c = Command::new("timeout");
+    c.arg("600").arg(&launcher);
+    if open_mpi {
+        // this machine has two cores; CI containers run as root
+        c.arg("--oversubscribe").env("OMPI_ALLOW_RUN_AS_ROOT", "1").env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1");
+    }
+    let o = c.arg("-np").arg(np.to_string()).arg(env!("CARGO_BIN_EXE_sinter")).args(args).current_dir(dir).output().expect("runs mpirun");
+    (o.status.success(), String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned())
+}
+
+/// Asserts that the files `names` under `a` and `b` are byte for byte the same.
+fn same_files(a: &Path, b: &Path, names: &[&str]) {
+    for n in names {
+        let (x, y) = (std::fs::read(a.join(n)), std::fs::read(b.join(n)));
+        let (x, y) =
+            (x.unwrap_or_else(|e| panic!("{}: {e}", a.join(n).display())), y.unwrap_or_else(|e| panic!("{}: {e}", b.join(n).display())));
+        assert!(x == y, "{n} differs between the serial and the 2-rank study");
+    }
+}
+
+/// Two directories with the same study files.
+fn twins(files: &[(&str, &str)]) -> (tempfile::TempDir, tempfile::TempDir) {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    for d in [a.path(), b.path()] {
+        for (name, text) in files {
+            std::fs::write(d.join(name), text).unwrap();
+        }
+    }
+    (a, b)
+}
+
+#[test]
+fn two_ranks_make_the_md_study_of_one() {
+    let Some(shared) = common::shared() else {
+        eprintln!("skipped: the NiAl potential is not under $SINTERSCALE_SHARED");
+        return;
+    };
+    let pot = shared.join("potentials/Mishin-Ni-Al-2009.eam.alloy");
+    let study = common::tiny_study(&pot.display().to_string(), "1573, 1623, 1673", 4.0);
+    let (a, b) = twins(&[("study.toml", &study)]);
+    let (ok, _, err) = common::sinter(&["md", "diffusion", "study.toml", "--threads", "1"], a.path());
+    assert!(ok, "serial study: {err}");
+    let (ok, out, err) = mpirun(2, &["md", "diffusion", "study.toml", "--threads", "1", "--json"], b.path());
+    assert!(ok, "2-rank study: {err}");
+    // the summary once, from rank 0
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("not one JSON summary ({e}): {out}"));
+    assert_eq!(v["runs"].as_array().map(Vec::len), Some(3));
+    // round robin: rank 1 made the second temperature, rank 0 the first and the third
+    assert!(err.contains("rank 1/2: [100-110] 1623 K: equilibration"), "{err}");
+    assert!(err.contains("rank 0/2: [100-110] 1673 K: equilibration"), "{err}");
+    assert!(!err.contains("rank 1/2: [100-110] 1573 K: equilibration"), "{err}");
+    let (sa, sb) = (a.path().join("study"), b.path().join("study"));
+    same_files(&sa, &sb, &["d_per_t.csv", "NiAl-md.toml", "msd_100-110_1573K.csv", "msd_100-110_1623K.csv", "msd_100-110_1673K.csv"]);
+}
+
+#[test]
+fn a_study_resumes_on_another_rank_count() {
+    let Some(shared) = common::shared() else {
+        eprintln!("skipped: the NiAl potential is not under $SINTERSCALE_SHARED");
+        return;
+    };
+    let pot = shared.join("potentials/Mishin-Ni-Al-2009.eam.alloy").display().to_string();
+    let (a, b) = twins(&[("study.toml", &common::tiny_study(&pot, "1573, 1673", 4.0))]);
+    let (ok, _, err) = common::sinter(&["md", "diffusion", "study.toml", "--threads", "1"], a.path());
+    assert!(ok, "serial study: {err}");
+    // one temperature on one rank, then both on two: the finished one is reused by its new owner
+    std::fs::write(b.path().join("study.toml"), common::tiny_study(&pot, "1573", 4.0)).unwrap();
+    let (ok, _, err) = common::sinter(&["md", "diffusion", "study.toml", "--threads", "1"], b.path());
+    assert!(ok, "{err}");
+    std::fs::write(b.path().join("study.toml"), common::tiny_study(&pot, "1573, 1673", 4.0)).unwrap();
+    let (ok, out, err) = mpirun(2, &["md", "diffusion", "study.toml", "--threads", "1", "--json"], b.path());
+    assert!(ok, "{err}");
+    assert!(err.contains("rank 0/2: [100-110] 1573 K: finished earlier"), "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["reused_runs"].as_u64(), Some(1), "{out}");
+    let (sa, sb) = (a.path().join("study"), b.path().join("study"));
+    same_files(&sa, &sb, &["d_per_t.csv", "NiAl-md.toml"]);
+}
+
+/// A hot-pressing sweep of 150 spheres (the tiny die of crates/dem/tests/sinter.rs) at three
+/// pressures: about 7 s serially.
+const DIE_SWEEP: &str = r#"format_version = 1
+title = "tiny hot-pressing sweep"
+[die]
+radius_m = 25e-6
+[particles]
+count = 150
+seed = 5
+insertion_solid_fraction = 0.3
+distribution = { kind = "normal", mean_m = 4e-6, std_m = 0.4e-6 }
+[time]
+mass_scale = 100.0
+gravity_m_s2 = 1e6
+skin_m = 1.6e-6
+[settle]
+steps = 4000
+[press]
+pressure_pa = 30e6
+steps = 4000
+[output]
+dir = "dem"
+csv_every = 1000
+[sinter]
+initial_temperature_k = 1000.0
+heating_rate_k_min = 20.0
+hold_temperature_k = 1673.0
+hold_min = 10.0
+settle_gravity_m_s2 = 1e8
+pressures_pa = [5e6, 15e6, 30e6]
+"#;
+
+const STUDY: &str = "format_version = 1\nsinter = \"die.toml\"\nwindow_s = 120.0\noutput = \"out\"\n";
+
+#[test]
+fn two_ranks_make_the_die_moduli_study_of_one() {
+    let (a, b) = twins(&[("die.toml", DIE_SWEEP), ("study.toml", STUDY)]);
+    // (text reports: with --json the stage messages that name the ranks' runs are not printed)
+    let (ok, sa, err) = common::sinter(&["moduli", "study.toml"], a.path());
+    assert!(ok, "serial study: {err}");
+    let (ok, sb, err) = mpirun(2, &["moduli", "study.toml"], b.path());
+    assert!(ok, "2-rank study: {err}");
+    assert!(err.contains("rank 1/2: moduli: running the DEM at 15.0 MPa"), "{err}");
+    assert!(err.contains("rank 0/2: moduli: running the DEM at 30.0 MPa"), "{err}");
+    // the reports are equal too (the die study's prints no wall times), and printed once
+    assert_eq!(sa, sb);
+    assert_eq!(std::fs::read(a.path().join("out/moduli.json")).unwrap(), std::fs::read(b.path().join("out/moduli.json")).unwrap());
+    let (oa, ob) = (a.path().join("out"), b.path().join("out"));
+    same_files(&oa, &ob, &["moduli-5MPa.csv", "moduli-15MPa.csv", "moduli-30MPa.csv", "moduli-table.csv"]);
+}
+
+#[test]
+fn two_ranks_make_the_rve_moduli_study_of_one() {
+    // the periodic cell of moduli_rve_cli.rs: 300 spheres, five runs
+    let die = DIE_SWEEP.replace("pressures_pa = [5e6, 15e6, 30e6]\n", "");
+    let study = format!(
+        "{STUDY}parallel_runs = 1\n[rve]\nparticles = 300\nseeds = [1]\npacking_friction = 0.3\npaths = [\"free\", \"hydrostatic\", \"die\"]\npressures_pa = [5e6, 15e6]\n"
+    );
+    let (a, b) = twins(&[("die.toml", &die), ("study.toml", &study)]);
+    let (ok, sa, err) = common::sinter(&["moduli", "study.toml", "--json"], a.path());
+    assert!(ok, "serial study: {err}");
+    let (ok, sb, err) = mpirun(2, &["moduli", "study.toml", "--json"], b.path());
+    assert!(ok, "2-rank study: {err}");
+    let (va, vb): (serde_json::Value, serde_json::Value) = (serde_json::from_str(&sa).unwrap(), serde_json::from_str(&sb).unwrap());
+    let names =
+        |v: &serde_json::Value| v["runs"].as_array().unwrap().iter().map(|r| r["name"].as_str().unwrap().to_string()).collect::<Vec<_>>();
+    assert_eq!(names(&va), names(&vb));
+    assert_eq!(va["die_eta_v_spread_median"], vb["die_eta_v_spread_median"]);
+    let mut files = vec!["moduli-table-rve.csv".to_string()];
+    files.extend(names(&va).iter().map(|n| format!("moduli-{n}.csv")));
+    let files: Vec<&str> = files.iter().map(String::as_str).collect();
+    same_files(&a.path().join("out"), &b.path().join("out"), &files);
+}
+
+/// A sweep whose hot pressing stops on its quasi-static check (the RVE test's die, 100 pressing
+/// steps, a 30 s ramp from 293 K): each pressure's run fails within a second.
+const FAILING_SWEEP: &str = r#"format_version = 1
+[die]
+radius_m = 25e-6
+[particles]
+count = 150
+seed = 5
+distribution = { kind = "normal", mean_m = 4e-6, std_m = 0.4e-6 }
+[time]
+mass_scale = 100.0
+skin_m = 1.6e-6
+[press]
+pressure_pa = 30e6
+steps = 100
+[sinter]
+pressures_pa = [5e6, 15e6, 30e6]
+temperature_schedule = [[0.0, 293.0], [30.0, 1073.0], [330.0, 1673.0], [930.0, 1673.0]]
+"#;
+
+#[test]
+fn a_failed_run_fails_every_rank_and_other_commands_are_refused() {
+    let (a, b) = twins(&[("die.toml", FAILING_SWEEP), ("study.toml", STUDY)]);
+    let (ok, _, err) = common::sinter(&["moduli", "study.toml"], a.path());
+    assert!(!ok && err.contains("not quasi-static"), "the serial study should fail: {err}");
+    let (ok, _, err) = mpirun(2, &["moduli", "study.toml"], b.path());
+    assert!(!ok, "the 2-rank study succeeded where the serial one failed");
+    assert!(err.contains("rank 0/2: error:") && err.contains("rank 1/2: error:") && err.contains("not quasi-static"), "{err}");
+    assert!(!b.path().join("out/moduli.json").exists());
+    let (ok, out, err) = mpirun(2, &["material", "show", "NiAl"], b.path());
+    assert!(!ok, "{out}");
+    assert!(err.contains("only `sinter md diffusion` and `sinter moduli` spread their runs"), "{err}");
+}
