@@ -4,7 +4,8 @@
 //!
 //! At a rebuild the new pair list is merged with the states of the old one by their sorted
 //! (i, j) keys (after renumbering, when the particles were re-sorted), so the history of every
-//! touching pair survives.
+//! touching pair survives; a pair whose two spheres exchange order gets its state mirrored
+//! ([`ContactState::mirrored`]: a tangential spring seen from the other sphere).
 
 use crate::laws::{ContactState, PairOut};
 
@@ -76,7 +77,8 @@ impl<S: ContactState> ContactStore<S> {
                 Some(m) => (m[a as usize], m[b as usize]),
                 None => (a, b),
             };
-            c.push((if a < b { [a, b] } else { [b, a] }, *s));
+            // a pair whose spheres exchange order is seen from the other sphere now
+            c.push(if a < b { ([a, b], *s) } else { ([b, a], s.mirrored()) });
         }
         c.sort_unstable_by_key(|e| ((e.0[0] as u64) << 32) | e.0[1] as u64);
         c
@@ -162,10 +164,12 @@ mod tests {
                              // particles reversed: new index of old k is 3 − k
         let m = [3u32, 2, 1, 0];
         let c = s.carry(Some(&m));
-        assert_eq!(c, vec![([0, 1], h(4.0)), ([2, 3], h(1.0))]);
+        // both pairs now have their spheres in the other order: their springs seen from the
+        // other sphere
+        assert_eq!(c, vec![([0, 1], h(-4.0)), ([2, 3], h(-1.0))]);
         let lost = s.install(4, vec![[0, 1], [0, 2], [2, 3]], &c);
         assert_eq!(lost, 0);
-        assert_eq!(s.state, vec![h(4.0), h(0.0), h(1.0)]);
+        assert_eq!(s.state, vec![h(-4.0), h(0.0), h(-1.0)]);
         assert_eq!(s.first, vec![0, 2, 2, 3, 3]);
         assert_eq!(s.second_off, vec![0, 0, 1, 2, 3]);
         assert_eq!(s.second, vec![0, 1, 2]);

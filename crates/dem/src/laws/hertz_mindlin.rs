@@ -67,6 +67,10 @@ impl ContactState for TangentialHistory {
     fn unpack(w: &[f64]) -> Self {
         TangentialHistory { xi: DVec3::new(w[0], w[1], w[2]) }
     }
+    /// The spring is the tangential displacement of i relative to j: −ξ from j's side.
+    fn mirrored(&self) -> Self {
+        TangentialHistory { xi: -self.xi }
+    }
 }
 
 /// β in the LIGGGHTS convention, ln e/sqrt(ln² e + π²) (≤ 0).

@@ -118,6 +118,11 @@ pub trait ContactState: Copy + Default + PartialEq + Send + Sync + std::fmt::Deb
     const WORDS: usize;
     fn pack(&self, out: &mut Vec<f64>);
     fn unpack(words: &[f64]) -> Self;
+    /// The state seen from the other sphere of the pair. A pair (i, j) is evaluated with the
+    /// normal, the relative velocity and the force of i; when the two exchange roles (a re-sort
+    /// numbers j before i, or another rank numbers them otherwise), a directed part of the state
+    /// (a tangential spring) changes sign, and a scalar part (a neck radius) does not.
+    fn mirrored(&self) -> Self;
     /// True when the state equals the state of a fresh contact (then it need not be kept).
     fn is_fresh(&self) -> bool {
         *self == Self::default()

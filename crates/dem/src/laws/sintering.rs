@@ -141,6 +141,11 @@ impl ContactState for SinterState {
     fn unpack(w: &[f64]) -> Self {
         SinterState { cold: TangentialHistory::unpack(&w[..3]), f_e: w[3], u_s: w[4], neck: w[5], sintering: w[6] }
     }
+    /// The cold contact's spring changes sign; the normal force, the approach and the neck are
+    /// the pair's, whichever sphere is first.
+    fn mirrored(&self) -> Self {
+        SinterState { cold: self.cold.mirrored(), ..*self }
+    }
 }
 
 /// Cold Hertz–Mindlin below T_start, the viscoelastic sintering law above.

@@ -244,6 +244,9 @@ impl<L: ContactLaw> World<L> {
 
     /// Forces at the current positions (valid after `run` or `compute_forces`).
     pub fn compute_forces(&mut self) {
+        // an evaluation, not the end of a step: no half-kick of the velocities (the particle
+        // stage kicks when the forces of a previous evaluation are valid, as inside `run`)
+        self.forces_valid = false;
         if self.needs_rebuild {
             self.rebuild();
         }
