@@ -114,21 +114,28 @@ impl Particles {
 
     /// Reorders every array so that new index k holds old particle `order[k]`.
     pub fn permute(&mut self, order: &[u32]) {
-        fn p<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
-            let n: Vec<T> = order.iter().map(|&o| v[o as usize]).collect();
-            *v = n;
+        let take: Vec<usize> = order.iter().map(|&o| o as usize).collect();
+        *self = self.select(&take);
+    }
+
+    /// The spheres `take` (indices, in that order) as a particle set of their own.
+    pub fn select(&self, take: &[usize]) -> Particles {
+        fn s<T: Copy>(v: &[T], take: &[usize]) -> Vec<T> {
+            take.iter().map(|&i| v[i]).collect()
         }
-        p(&mut self.pos, order);
-        p(&mut self.vel, order);
-        p(&mut self.omega, order);
-        p(&mut self.radius, order);
-        p(&mut self.mass, order);
-        p(&mut self.inv_mass, order);
-        p(&mut self.inertia, order);
-        p(&mut self.inv_inertia, order);
-        p(&mut self.force, order);
-        p(&mut self.torque, order);
-        p(&mut self.material, order);
-        p(&mut self.id, order);
+        Particles {
+            pos: s(&self.pos, take),
+            vel: s(&self.vel, take),
+            omega: s(&self.omega, take),
+            radius: s(&self.radius, take),
+            mass: s(&self.mass, take),
+            inv_mass: s(&self.inv_mass, take),
+            inertia: s(&self.inertia, take),
+            inv_inertia: s(&self.inv_inertia, take),
+            force: s(&self.force, take),
+            torque: s(&self.torque, take),
+            material: s(&self.material, take),
+            id: s(&self.id, take),
+        }
     }
 }

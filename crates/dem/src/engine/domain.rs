@@ -1,0 +1,152 @@
+//! Spatial domain decomposition of a die world: the first pieces (issue 19; the plan is in
+//! docs/mpi.md, "Scaling plan").
+//!
+//! The world is cut into slabs along one axis, one slab per rank. A rank owns the spheres whose
+//! centres lie in its slab. Its ghosts are the other ranks' spheres within the halo of its slab:
+//! every sphere that one of its own could be listed with (2 r_max + the law's gap + the skin).
+//! The contact states that travel between ranks are keyed by the ids of the two spheres
+//! ([`KeyedState`]), not by their indices, which change at every sort.
+//!
+//! A brick's world ([`World::sub_world`]: the owned spheres, the ghosts, and the contact and wall
+//! states among them) gives each owned sphere the force and torque of the whole world. They agree
+//! to round-off, because the pair sums run in another order (tests/domain.rs).
+//!
+//! Not built yet:
+//! - the step across ranks: forward and reverse communication each step, migration and ghost
+//!   rebuild at each list rebuild;
+//! - the all-reduce of the punch force;
+//! - the MPI transport.
+//!
+//! Periodic worlds are not decomposed here.
+
+use crate::engine::walls::N_WALLS;
+use crate::engine::world::World;
+use crate::laws::{ContactLaw, ContactState};
+use glam::DVec3;
+
+/// A contact state with the ids of its two spheres, the lower id first, seen from that sphere
+/// (the state of the pair evaluated with the lower id as i).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KeyedState<S> {
+    pub ids: [u32; 2],
+    pub state: S,
+}
+
+/// Slabs along one axis: rank k owns the centres in `[cuts[k-1], cuts[k])`; the first slab is
+/// open below and the last one open above.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Slabs {
+    /// 0, 1 or 2: x, y or z.
+    pub axis: usize,
+    /// Increasing; one fewer than the ranks.
+    pub cuts: Vec<f64>,
+}
+
+impl Slabs {
+    /// `ranks` slabs along the axis on which the centres spread most, with cuts at the quantiles
+    /// of the centres, so that each rank owns about as many spheres (a die compact: along z).
+    pub fn even(pos: &[DVec3], ranks: usize) -> Slabs {
+        assert!(ranks >= 1, "at least one rank");
+        let (lo, hi) = pos.iter().fold((DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)), |(a, b), x| (a.min(*x), b.max(*x)));
+        let span = (hi - lo).to_array();
+        let axis = (0..3).max_by(|&a, &b| span[a].total_cmp(&span[b])).unwrap_or(2);
+        let mut c: Vec<f64> = pos.iter().map(|x| x.to_array()[axis]).collect();
+        c.sort_by(f64::total_cmp);
+        let cuts = (1..ranks).map(|k| c[(k * c.len() / ranks).min(c.len().saturating_sub(1))]).collect();
+        Slabs { axis, cuts }
+    }
+
+    pub fn ranks(&self) -> usize {
+        self.cuts.len() + 1
+    }
+
+    /// The rank that owns a centre at `x`.
+    pub fn owner(&self, x: DVec3) -> usize {
+        let c = x.to_array()[self.axis];
+        self.cuts.partition_point(|&cut| cut <= c)
+    }
+
+    /// Rank `rank`'s spheres (indices into `pos`, increasing) and its ghosts: the others' within
+    /// `halo` of its slab.
+    pub fn members(&self, rank: usize, pos: &[DVec3], halo: f64) -> (Vec<usize>, Vec<usize>) {
+        let lo = if rank == 0 { f64::NEG_INFINITY } else { self.cuts[rank - 1] };
+        let hi = self.cuts.get(rank).copied().unwrap_or(f64::INFINITY);
+        let (mut owned, mut ghosts) = (Vec::new(), Vec::new());
+        for (i, x) in pos.iter().enumerate() {
+            let c = x.to_array()[self.axis];
+            if self.owner(*x) == rank {
+                owned.push(i);
+            } else if c >= lo - halo && c < hi + halo {
+                ghosts.push(i);
+            }
+        }
+        (owned, ghosts)
+    }
+}
+
+/// The halo a rank needs: every pair one of its spheres may be listed with (centre distance below
+/// r_i + r_j + gap + skin).
+pub fn halo_width<L: ContactLaw>(w: &World<L>) -> f64 {
+    2.0 * w.particles.r_max() + w.law.max_gap() + w.params.skin
+}
+
+impl<L: ContactLaw + Clone> World<L> {
+    /// Every contact state worth keeping, keyed by the spheres' ids, sorted by them.
+    pub fn states_by_id(&self) -> Vec<KeyedState<L::State>> {
+        let id = &self.particles.id;
+        let mut v: Vec<KeyedState<L::State>> = self
+            .contacts
+            .pairs
+            .iter()
+            .zip(&self.contacts.state)
+            .filter(|(_, s)| !s.is_fresh())
+            .map(|(&[a, b], &state)| {
+                let (p, q) = (id[a as usize], id[b as usize]);
+                if p < q {
+                    KeyedState { ids: [p, q], state }
+                } else {
+                    KeyedState { ids: [q, p], state: state.mirrored() }
+                }
+            })
+            .collect();
+        v.sort_unstable_by_key(|k| k.ids);
+        v
+    }
+
+    /// A world of the spheres `take` (indices into this world), with their wall states and the
+    /// contact states of the pairs among them (`states`, keyed by ids: this world's
+    /// [`World::states_by_id`], or what the ranks sent), at this world's time, temperature,
+    /// walls and punch. Its pair list is built at its first force evaluation. A die world only.
+    pub fn sub_world(&self, take: &[usize], states: &[KeyedState<L::State>]) -> World<L> {
+        assert!(self.cell.is_none(), "periodic worlds are not decomposed");
+        let particles = self.particles.select(take);
+        let n = particles.len();
+        // the masses are copied as integrated: no second scaling
+        let mut w =
+            World::new(particles, self.die.clone(), self.law.clone(), crate::WorldParams { mass_scale: 1.0, ..self.params.clone() });
+        w.params = self.params.clone();
+        w.time = self.time;
+        w.step = self.step;
+        w.temperature = self.temperature;
+        w.dtemperature_dt = self.dtemperature_dt;
+        for (k, &i) in take.iter().enumerate() {
+            w.wall_state[N_WALLS * k..N_WALLS * (k + 1)].copy_from_slice(&self.wall_state[N_WALLS * i..N_WALLS * (i + 1)]);
+        }
+        // the states whose two spheres are both here, on local indices
+        let mut local: Vec<(u32, u32)> = w.particles.id.iter().enumerate().map(|(k, &id)| (id, k as u32)).collect();
+        local.sort_unstable();
+        let index_of = |id: u32| local.binary_search_by_key(&id, |e| e.0).ok().map(|k| local[k].1);
+        let mut carry: Vec<([u32; 2], L::State)> = states
+            .iter()
+            .filter_map(|k| {
+                let (a, b) = (index_of(k.ids[0])?, index_of(k.ids[1])?);
+                Some(if a < b { ([a, b], k.state) } else { ([b, a], k.state.mirrored()) })
+            })
+            .collect();
+        carry.sort_unstable_by_key(|e| e.0);
+        let pairs: Vec<[u32; 2]> = carry.iter().map(|e| e.0).collect();
+        // installed as the current list; the first rebuild carries them into the real one
+        w.contacts.install(n, pairs, &carry);
+        w
+    }
+}

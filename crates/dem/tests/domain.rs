@@ -1,0 +1,184 @@
+//! The domain decomposition's pieces (engine/domain.rs) against the whole world, in one process:
+//! a pressed column with tangential histories is cut into slabs. Each slab's world holds its
+//! owned spheres, its ghosts, and the contact states among them, keyed by ids. It gives its owned
+//! spheres the whole world's forces and torques, and its share of the punch force, to round-off.
+//! A sphere that changes owner keeps its contact history: its states travel by id from the rank
+//! that had it. Without the halo, the test fails (checked).
+
+mod common;
+
+use common::{add_servo, column};
+use sinterscale_dem::engine::domain::{halo_width, KeyedState, Slabs};
+use sinterscale_dem::{HertzMindlin, World};
+
+/// A column of 300 spheres (a 60 µm die, about 50 µm tall: cut across its diameter) settled and
+/// pressed towards 30 MPa: touching pairs with tangential history, the wall and the punch in
+/// contact. The run is deterministic: every call gives the same world.
+fn pressed() -> World<HertzMindlin> {
+    let mut w = column(300, 30e-6, 0.3, 0.3, 14);
+    w.run(15_000);
+    add_servo(&mut w, 30e6);
+    w.run(10_000);
+    w
+}
+
+/// The pressed world (its states as the run left them, before any extra evaluation: an
+/// evaluation caps sliding springs, so the slabs must start from the same states as the
+/// reference), and the reference: the same world with its forces evaluated.
+fn pressed_and_evaluated() -> (World<HertzMindlin>, World<HertzMindlin>) {
+    let mut whole = pressed();
+    whole.compute_forces();
+    (pressed(), whole)
+}
+
+/// The largest force and torque differences between the owned spheres of `sub` and the same
+/// spheres (by id) in `whole`, relative to the whole world's largest force and torque.
+fn worst_difference(whole: &World<HertzMindlin>, sub: &World<HertzMindlin>, owned_ids: &[u32]) -> (f64, f64) {
+    let index = |w: &World<HertzMindlin>, id: u32| w.particles.id.iter().position(|&x| x == id).expect("sphere present");
+    let fmax = whole.particles.force.iter().map(|f| f.length()).fold(0.0, f64::max);
+    let tmax = whole.particles.torque.iter().map(|t| t.length()).fold(0.0, f64::max);
+    let (mut df, mut dt) = (0.0f64, 0.0f64);
+    for &id in owned_ids {
+        let (i, k) = (index(whole, id), index(sub, id));
+        df = df.max((whole.particles.force[i] - sub.particles.force[k]).length() / fmax);
+        dt = dt.max((whole.particles.torque[i] - sub.particles.torque[k]).length() / tmax);
+    }
+    (df, dt)
+}
+
+/// The z force of the punch on the spheres of `ids` in world `w`.
+fn punch_on(w: &World<HertzMindlin>, ids: &[u32]) -> f64 {
+    (0..w.particles.len()).filter(|&i| ids.contains(&w.particles.id[i])).map(|i| w.wall_out[i].punch.z).sum()
+}
+
+/// The same spheres numbered in the reverse order (within each cell of the list's grid the
+/// rebuild keeps that order, so many touching pairs have their spheres the other way round):
+/// the same forces. The states travel by ids and are mirrored where a pair's order changes
+/// (`ContactState::mirrored`); before that, a tangential spring whose pair changed order at a
+/// re-sort pushed the wrong way (141 such flips in the 130 rebuilds of this run).
+#[test]
+fn a_world_numbered_otherwise_gives_the_same_forces() {
+    let (base, whole) = pressed_and_evaluated();
+    let states = base.states_by_id();
+    let reversed: Vec<usize> = (0..base.particles.len()).rev().collect();
+    let mut other = base.sub_world(&reversed, &states);
+    other.compute_forces();
+    assert_eq!(other.lost_states, 0);
+    let (df, dt) = worst_difference(&whole, &other, &whole.particles.id);
+    assert!(df < 1e-12 && dt < 1e-12, "force {df:e}, torque {dt:e}");
+    // the test can fail: the states not mirrored (given as if seen from the other sphere)
+    let unmirrored: Vec<_> =
+        states.iter().map(|k| KeyedState { ids: k.ids, state: sinterscale_dem::ContactState::mirrored(&k.state) }).collect();
+    let mut wrong = base.sub_world(&reversed, &unmirrored);
+    wrong.compute_forces();
+    assert!(worst_difference(&whole, &wrong, &whole.particles.id).1 > 1e-3);
+}
+
+#[test]
+fn slab_worlds_give_their_spheres_the_forces_of_the_whole_world() {
+    let (base, whole) = pressed_and_evaluated();
+    let states = base.states_by_id();
+    let with_history = states.iter().filter(|k| k.state.xi.length() > 0.0).count();
+    assert!(with_history > 150, "the test needs tangential histories: {with_history}");
+    let halo = halo_width(&whole);
+    let punch_total: f64 = whole.wall_out.iter().map(|o| o.punch.z).sum();
+    assert!(punch_total.abs() > 0.0, "the punch must touch the compact");
+    for ranks in [2, 3] {
+        let slabs = Slabs::even(&whole.particles.pos, ranks);
+        let mut owned_count = 0;
+        let mut punch_sum = 0.0;
+        for r in 0..ranks {
+            let (owned, ghosts) = slabs.members(r, &whole.particles.pos, halo);
+            assert!(!ghosts.is_empty(), "rank {r} of {ranks} has ghosts");
+            owned_count += owned.len();
+            let mut take = owned.clone();
+            take.extend(&ghosts);
+            let mut sub = base.sub_world(&take, &states);
+            sub.compute_forces();
+            assert_eq!(sub.lost_states, 0, "every carried state found its pair");
+            let ids: Vec<u32> = owned.iter().map(|&i| whole.particles.id[i]).collect();
+            let (df, dt) = worst_difference(&whole, &sub, &ids);
+            // the same pairs summed in another order: differences of a few ulps of the largest force
+            assert!(df < 1e-12 && dt < 1e-12, "rank {r} of {ranks}: force {df:e}, torque {dt:e}");
+            punch_sum += punch_on(&sub, &ids);
+        }
+        assert_eq!(owned_count, whole.particles.len(), "every sphere has one owner");
+        assert!((punch_sum - punch_total).abs() <= 1e-12 * punch_total.abs(), "punch {punch_sum} against {punch_total}");
+    }
+    // the test can fail: without ghosts the spheres at the cut lose their partners
+    let slabs = Slabs::even(&whole.particles.pos, 2);
+    let (owned, _) = slabs.members(0, &whole.particles.pos, halo);
+    let mut alone = base.sub_world(&owned, &states);
+    alone.compute_forces();
+    let ids: Vec<u32> = owned.iter().map(|&i| whole.particles.id[i]).collect();
+    assert!(worst_difference(&whole, &alone, &ids).0 > 1e-3);
+}
+
+#[test]
+fn a_sphere_that_changes_owner_keeps_its_contact_history() {
+    let (base, whole) = pressed_and_evaluated();
+    let states = base.states_by_id();
+    let halo = halo_width(&whole);
+    let slabs = Slabs::even(&whole.particles.pos, 2);
+    let cut = slabs.cuts[0];
+    let along = |x: glam::DVec3| x.to_array()[slabs.axis];
+    // a sphere of rank 0 near the cut, with tangential history on contacts with its own rank's spheres
+    let pos = &base.particles.pos;
+    let id = &base.particles.id;
+    let mover = (0..whole.particles.len())
+        .filter(|&i| along(pos[i]) < cut && cut - along(pos[i]) < 4e-6)
+        .max_by_key(|&i| states.iter().filter(|k| k.ids.contains(&id[i]) && k.state.xi.length() > 0.0).count())
+        .expect("a sphere below the cut");
+    let mover_id = id[mover];
+    let history: Vec<KeyedState<_>> = states.iter().filter(|k| k.ids.contains(&mover_id)).copied().collect();
+    assert!(history.iter().filter(|k| k.state.xi.length() > 0.0).count() >= 2, "{history:?}");
+    // before: each rank's world from the whole world's states; rank 1 sees the mover as a ghost
+    let worlds: Vec<(Vec<usize>, World<HertzMindlin>)> = (0..2)
+        .map(|r| {
+            let (owned, ghosts) = slabs.members(r, pos, halo);
+            let mut take = owned.clone();
+            take.extend(&ghosts);
+            (owned, base.sub_world(&take, &states))
+        })
+        .collect();
+    // the cut moves below the mover: rank 1 owns it now. Rank 1's states of the mover's pairs
+    // with rank 0's spheres are not its own to trust; the mover's states come from rank 0.
+    let moved = Slabs { axis: slabs.axis, cuts: vec![along(pos[mover]) - 1e-9] };
+    assert_eq!(moved.owner(pos[mover]), 1);
+    let from_rank0 = worlds[0].1.states_by_id();
+    let mut sent: Vec<KeyedState<_>> = from_rank0.iter().filter(|k| k.ids.contains(&mover_id)).copied().collect();
+    // rank 1 keeps its states of the pairs that do not involve the mover, and takes the rest
+    sent.extend(worlds[1].1.states_by_id().into_iter().filter(|k| !k.ids.contains(&mover_id)));
+    sent.sort_unstable_by_key(|k| k.ids);
+    sent.dedup_by_key(|k| k.ids);
+    let (owned1, ghosts1) = moved.members(1, pos, halo);
+    assert!(owned1.contains(&mover));
+    let mut take = owned1.clone();
+    take.extend(&ghosts1);
+    // rank 1's new world, its states from the ranks (not from the whole world)
+    let mut rank1 = base.sub_world(&take, &sent);
+    rank1.compute_forces();
+    let (df, dt) = worst_difference(&whole, &rank1, &[mover_id]);
+    assert!(df < 1e-12 && dt < 1e-12, "the mover's force {df:e}, torque {dt:e}");
+    // its history arrived whole: after the evaluation, the same tangential springs as the whole
+    // world's (to round-off: the pairs may be evaluated from the other sphere)
+    let reference: Vec<KeyedState<_>> = whole.states_by_id().into_iter().filter(|k| k.ids.contains(&mover_id)).collect();
+    let after: Vec<KeyedState<_>> = rank1.states_by_id().into_iter().filter(|k| k.ids.contains(&mover_id)).collect();
+    assert_eq!(after.len(), history.len());
+    assert_eq!(after.len(), reference.len());
+    for (a, b) in after.iter().zip(&reference) {
+        assert_eq!(a.ids, b.ids);
+        assert!(
+            (a.state.xi - b.state.xi).length() <= 1e-12 * b.state.xi.length(),
+            "{:?}: {:?} against {:?}",
+            a.ids,
+            a.state.xi,
+            b.state.xi
+        );
+    }
+    // and without it (the mover's states dropped) its torque is wrong: the test can fail
+    let bare: Vec<KeyedState<_>> = sent.iter().filter(|k| !k.ids.contains(&mover_id)).copied().collect();
+    let mut forgetful = base.sub_world(&take, &bare);
+    forgetful.compute_forces();
+    assert!(worst_difference(&whole, &forgetful, &[mover_id]).1 > 1e-6);
+}
