@@ -5,9 +5,10 @@
 # that each 2-rank study wrote the serial study's files (cmp).
 #
 #   scripts/bench-sweeps.sh [REPS]        (default 3; about 1.5 min per repetition)
-# Studies: the tiny [100-110] MD study at 4 temperatures (4 ps NVT each; needs the NiAl potential
-# under $SINTERSCALE_SHARED) and the 300-sphere RVE moduli study of crates/cli/tests/mpi_cli.rs
-# (5 runs). Needs Open MPI and libclang (scripts/install-mpi.sh); builds sinter --features mpi.
+# Studies: examples/mpi/md-study.toml, the tiny [100-110] MD study at 4 temperatures (4 ps NVT
+# each; needs the NiAl potential under $SINTERSCALE_SHARED), and examples/mpi/moduli-rve.toml,
+# the 300-sphere RVE moduli study (5 runs). Needs Open MPI and libclang (scripts/install-mpi.sh);
+# builds sinter --features mpi.
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 SHARED=${SINTERSCALE_SHARED:-$ROOT/../shared}
@@ -15,6 +16,7 @@ POT=$SHARED/potentials/Mishin-Ni-Al-2009.eam.alloy
 REPS=${1:-3}
 [[ $REPS =~ ^[1-9][0-9]*$ ]] || { echo "REPS: expected a positive integer, got '$REPS'" >&2; exit 2; }
 [ -f "$POT" ] || { echo "error: $POT is missing (set SINTERSCALE_SHARED)" >&2; exit 2; }
+export SINTERSCALE_SHARED=$SHARED
 (cd "$ROOT" && cargo build --release -p sinterscale-cli --features mpi >&2)
 S=$ROOT/target/release/sinter
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
@@ -23,65 +25,16 @@ mpirun --version 2>&1 | grep -q "Open MPI" && MPIRUN=(mpirun --oversubscribe -np
 W=$(mktemp -d)
 trap 'rm -rf "$W"' EXIT
 
-md_study() {
-  cat <<TOML
-potential = "$POT"
-output = "study"
-systems = ["[100-110]"]
-temperatures_k = [1573, 1623, 1673, 1723]
-static_properties = false
-[md]
-dt_fs = 2.0
-equilibration_ps = 2.0
-production_ps = 4.0
-sample_every_ps = 0.1
-tdamp_ps = 0.1
-pdamp_ps = 1.0
-[bicrystal]
-grain_thickness_a = 15.0
-translation_grid = [2, 1]
-[analysis]
-slab_width_nm = 0.5
-blocks = 3
-TOML
-}
-rve_die() {
-  cat <<TOML
-format_version = 1
-[die]
-radius_m = 25e-6
-[particles]
-count = 150
-seed = 5
-insertion_solid_fraction = 0.3
-distribution = { kind = "normal", mean_m = 4e-6, std_m = 0.4e-6 }
-[time]
-mass_scale = 100.0
-gravity_m_s2 = 1e6
-skin_m = 1.6e-6
-[settle]
-steps = 4000
-[press]
-pressure_pa = 30e6
-steps = 4000
-[sinter]
-initial_temperature_k = 1000.0
-heating_rate_k_min = 20.0
-hold_temperature_k = 1673.0
-hold_min = 10.0
-settle_gravity_m_s2 = 1e8
-TOML
-}
-rve_study() {
-  printf 'format_version = 1\nsinter = "die.toml"\nwindow_s = 120.0\noutput = "out"\nparallel_runs = 1\n[rve]\nparticles = 300\nseeds = [1]\npacking_friction = 0.3\npaths = ["free", "hydrostatic", "die"]\npressures_pa = [5e6, 15e6]\n'
-}
-
 # run NAME MODE REP: one study in a fresh directory; prints the wall seconds
 run() {
   local name=$1 mode=$2 rep=$3 d="$W/$1-$2-$3" t0 t1
   mkdir -p "$d"
-  if [ "$name" = md ]; then md_study >"$d/study.toml"; args=(md diffusion study.toml --threads 1)
-  else rve_die >"$d/die.toml"; rve_study >"$d/study.toml"; args=(moduli study.toml); fi
+  if [ "$name" = md ]; then
+    sed 's|^output = .*|output = "study"|' "$ROOT/examples/mpi/md-study.toml" >"$d/study.toml"
+    args=(md diffusion study.toml --threads 1)
+  else
+    args=(moduli "$ROOT/examples/mpi/moduli-rve.toml" --out out)
+  fi
   t0=$(date +%s.%N)
   if [ "$mode" = serial ]; then (cd "$d" && "$S" "${args[@]}" >/dev/null 2>"$d/log")
   else (cd "$d" && "${MPIRUN[@]}" "$S" "${args[@]}" >/dev/null 2>"$d/log"); fi

@@ -40,12 +40,20 @@ struct Active {
 
 static ACTIVE: Mutex<Option<Active>> = Mutex::new(None);
 
+/// Writes `msg` and a newline to stderr in one write, so that the lines of several processes
+/// (MPI ranks, whose stderr `mpirun` merges) do not interleave within a line.
+fn write_line(msg: &str) {
+    use std::io::Write;
+    let line = format!("{msg}\n");
+    let _ = std::io::stderr().lock().write_all(line.as_bytes());
+}
+
 /// Prints a line on stderr above the bar, if one is drawn.
 fn eprint_line(msg: &str) {
     let guard = ACTIVE.lock().unwrap_or_else(|p| p.into_inner());
     match guard.as_ref().and_then(|a| a.bar.as_ref()) {
-        Some(bar) => bar.suspend(|| eprintln!("{msg}")),
-        None => eprintln!("{msg}"),
+        Some(bar) => bar.suspend(|| write_line(msg)),
+        None => write_line(msg),
     }
 }
 
@@ -100,13 +108,14 @@ impl sinterscale_core::progress::Sink for BarSink {
                     let wall = a.started.elapsed().as_secs_f64();
                     let rate = if wall > 0.0 { done / wall } else { 0.0 };
                     let left = if frac > 0.0 { wall * (1.0 - frac) / frac } else { f64::NAN };
-                    eprintln!(
-                        "{task}: {:.0} % ({} of {} {unit}), {} {unit}/s, {left:.0} s left",
+                    write_line(&format!(
+                        "{}{task}: {:.0} % ({} of {} {unit}), {} {unit}/s, {left:.0} s left",
+                        sinterscale_core::ranks::current().label(),
                         100.0 * frac,
                         human(done),
                         human(total),
                         human(rate)
-                    );
+                    ));
                 }
             }
             None => {}
@@ -183,7 +192,7 @@ impl Ctx {
             }
         }
         let ranks = sinterscale_core::ranks::current();
-        eprintln!("{}error: {}", ranks.label(), chain.join(": "));
+        write_line(&format!("{}error: {}", ranks.label(), chain.join(": ")));
         if self.json && ranks.is_root() {
             let kind = e.downcast_ref::<sinterscale_core::InputError>().map(|i| i.kind()).unwrap_or("error");
             println!("{}", serde_json::json!({ "error": chain.join(": "), "kind": kind }));

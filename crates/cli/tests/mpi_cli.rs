@@ -98,47 +98,21 @@ fn a_study_resumes_on_another_rank_count() {
     same_files(&sa, &sb, &["d_per_t.csv", "NiAl-md.toml"]);
 }
 
-/// A hot-pressing sweep of 150 spheres (the tiny die of crates/dem/tests/sinter.rs) at three
-/// pressures: about 7 s serially.
-const DIE_SWEEP: &str = r#"format_version = 1
-title = "tiny hot-pressing sweep"
-[die]
-radius_m = 25e-6
-[particles]
-count = 150
-seed = 5
-insertion_solid_fraction = 0.3
-distribution = { kind = "normal", mean_m = 4e-6, std_m = 0.4e-6 }
-[time]
-mass_scale = 100.0
-gravity_m_s2 = 1e6
-skin_m = 1.6e-6
-[settle]
-steps = 4000
-[press]
-pressure_pa = 30e6
-steps = 4000
-[output]
-dir = "dem"
-csv_every = 1000
-[sinter]
-initial_temperature_k = 1000.0
-heating_rate_k_min = 20.0
-hold_temperature_k = 1673.0
-hold_min = 10.0
-settle_gravity_m_s2 = 1e8
-pressures_pa = [5e6, 15e6, 30e6]
-"#;
-
-const STUDY: &str = "format_version = 1\nsinter = \"die.toml\"\nwindow_s = 120.0\noutput = \"out\"\n";
+/// An example of examples/mpi/ (the moduli studies of a 150-sphere hot-pressing sweep at three
+/// pressures: run in place, their DEM runs go under the working directory, their outputs to
+/// `--out`).
+fn example(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/mpi").join(name).display().to_string()
+}
 
 #[test]
 fn two_ranks_make_the_die_moduli_study_of_one() {
-    let (a, b) = twins(&[("die.toml", DIE_SWEEP), ("study.toml", STUDY)]);
+    let (a, b) = twins(&[]);
+    let study = example("moduli-die.toml");
     // (text reports: with --json the stage messages that name the ranks' runs are not printed)
-    let (ok, sa, err) = common::sinter(&["moduli", "study.toml"], a.path());
+    let (ok, sa, err) = common::sinter(&["moduli", &study, "--out", "out"], a.path());
     assert!(ok, "serial study: {err}");
-    let (ok, sb, err) = mpirun(2, &["moduli", "study.toml"], b.path());
+    let (ok, sb, err) = mpirun(2, &["moduli", &study, "--out", "out"], b.path());
     assert!(ok, "2-rank study: {err}");
     assert!(err.contains("rank 1/2: moduli: running the DEM at 15.0 MPa"), "{err}");
     assert!(err.contains("rank 0/2: moduli: running the DEM at 30.0 MPa"), "{err}");
@@ -151,19 +125,17 @@ fn two_ranks_make_the_die_moduli_study_of_one() {
 
 #[test]
 fn two_ranks_make_the_rve_moduli_study_of_one() {
-    // the periodic cell of moduli_rve_cli.rs: 300 spheres, five runs
-    let die = DIE_SWEEP.replace("pressures_pa = [5e6, 15e6, 30e6]\n", "");
-    let study = format!(
-        "{STUDY}parallel_runs = 1\n[rve]\nparticles = 300\nseeds = [1]\npacking_friction = 0.3\npaths = [\"free\", \"hydrostatic\", \"die\"]\npressures_pa = [5e6, 15e6]\n"
-    );
-    let (a, b) = twins(&[("die.toml", &die), ("study.toml", &study)]);
-    let (ok, sa, err) = common::sinter(&["moduli", "study.toml", "--json"], a.path());
+    // the periodic cell: 300 spheres, five runs
+    let (a, b) = twins(&[]);
+    let study = example("moduli-rve.toml");
+    let (ok, sa, err) = common::sinter(&["moduli", &study, "--out", "out", "--json"], a.path());
     assert!(ok, "serial study: {err}");
-    let (ok, sb, err) = mpirun(2, &["moduli", "study.toml", "--json"], b.path());
+    let (ok, sb, err) = mpirun(2, &["moduli", &study, "--out", "out", "--json"], b.path());
     assert!(ok, "2-rank study: {err}");
     let (va, vb): (serde_json::Value, serde_json::Value) = (serde_json::from_str(&sa).unwrap(), serde_json::from_str(&sb).unwrap());
     let names =
         |v: &serde_json::Value| v["runs"].as_array().unwrap().iter().map(|r| r["name"].as_str().unwrap().to_string()).collect::<Vec<_>>();
+    assert_eq!(names(&va).len(), 5, "{sa}");
     assert_eq!(names(&va), names(&vb));
     assert_eq!(va["die_eta_v_spread_median"], vb["die_eta_v_spread_median"]);
     let mut files = vec!["moduli-table-rve.csv".to_string()];
@@ -191,6 +163,8 @@ steps = 100
 pressures_pa = [5e6, 15e6, 30e6]
 temperature_schedule = [[0.0, 293.0], [30.0, 1073.0], [330.0, 1673.0], [930.0, 1673.0]]
 "#;
+
+const STUDY: &str = "format_version = 1\nsinter = \"die.toml\"\nwindow_s = 120.0\noutput = \"out\"\n";
 
 #[test]
 fn a_failed_run_fails_every_rank_and_other_commands_are_refused() {
