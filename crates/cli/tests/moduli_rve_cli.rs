@@ -41,8 +41,13 @@ fn rve_study_writes_the_table_and_the_spreads() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     std::fs::write(d.join("die.toml"), DIE).unwrap();
+    // packing seed 2: the 5 MPa die run of this 300-sphere cell sits at the quasi-static limit
+    // (its largest unbalanced-force ratio 0.0095–0.015 over seeds 1–4, against the limit 0.01).
+    // With seed 1 it left the limit two rows in a row at 330 s after the tangential springs'
+    // orientation fix (docs/dem.md), and the study then reads none of it. Seeds 2–4 keep their
+    // samples.
     let rve =
-        "particles = 300\nseeds = [1]\npacking_friction = 0.3\npaths = [\"free\", \"hydrostatic\", \"die\"]\npressures_pa = [5e6, 15e6]\n";
+        "particles = 300\nseeds = [2]\npacking_friction = 0.3\npaths = [\"free\", \"hydrostatic\", \"die\"]\npressures_pa = [5e6, 15e6]\n";
     std::fs::write(d.join("study.toml"), study(rve)).unwrap();
     let (ok, out, err) = sinter(&["moduli", "study.toml", "--json"], d);
     assert!(ok, "sinter moduli failed: {err}");

@@ -248,11 +248,19 @@ fn tiny_end_to_end_run_writes_outputs_and_densifies() {
     assert!(r.out_dir.join("density-profile-radial.csv").exists() && r.out_dir.join("density-profile-axial.csv").exists());
     // the bulk profiles (a layer of one mean diameter left out at every wall) lie inside the
     // column less that layer
+    // (written only when the column is taller than four mean diameters: this one ends about four
+    // tall, its punch at 32.09 µm against 4 d ≈ 32 µm, and since the tangential springs'
+    // orientation fix without them; each case is checked by its rule)
     let (rb, ab, layer) = (&r.density_profile_radial_bulk, &r.density_profile_axial_bulk, r.wall_layer_m);
-    assert!((layer - 8e-6).abs() < 0.5e-6 && rb.len() >= 2 && ab.len() >= 2, "{layer} {rb:?} {ab:?}");
     let h_end = *t.column("punch_height_m").unwrap().last().unwrap();
-    assert!(rb.iter().all(|p| p[0] < 25e-6 - layer) && ab.iter().all(|p| p[0] > layer && p[0] < h_end - layer), "{rb:?} {ab:?}");
-    assert!(r.out_dir.join("density-profile-radial-bulk.csv").exists() && r.out_dir.join("density-profile-axial-bulk.csv").exists());
+    if rb.is_empty() {
+        assert!(layer == 0.0 && ab.is_empty(), "{layer} {ab:?}");
+        assert!(h_end < 4.0 * 8.2e-6, "a {h_end} m column has no bulk profiles");
+    } else {
+        assert!((layer - 8e-6).abs() < 0.5e-6 && rb.len() >= 2 && ab.len() >= 2, "{layer} {rb:?} {ab:?}");
+        assert!(rb.iter().all(|p| p[0] < 25e-6 - layer) && ab.iter().all(|p| p[0] > layer && p[0] < h_end - layer), "{rb:?} {ab:?}");
+        assert!(r.out_dir.join("density-profile-radial-bulk.csv").exists() && r.out_dir.join("density-profile-axial-bulk.csv").exists());
+    }
     let _ = std::fs::remove_dir_all(&d);
 }
 

@@ -82,9 +82,14 @@ pub enum Cmd {
     /// lmp on the PATH), one run after another in OUT/lammps/runs/, and the dumps go through the
     /// study's own analysis: OUT/lammps/ gets the same d_per_t.csv, summary, plot and card.
     ///
+    /// Built with `--features mpi`, `mpirun -np N sinter md diffusion …` spreads the boundaries'
+    /// relaxations and the runs over the ranks; rank 0 writes the study, identical to one
+    /// process's (docs/mpi.md).
+    ///
     /// Example: sinter md diffusion examples/md/gb-diffusion-quick.toml --json
     ///          sinter md diffusion examples/md/gb-diffusion-paper.toml --export-lammps lammps-paper
     ///          sinter md diffusion examples/md/gb-diffusion-paper.toml --engine lammps --lammps "mpirun -np 8 lmp"
+    ///          mpirun -np 2 target/release/sinter md diffusion examples/mpi/md-study.toml --threads 1
     Diffusion {
         /// The study's TOML file.
         config: PathBuf,

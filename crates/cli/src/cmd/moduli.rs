@@ -19,8 +19,12 @@ use std::path::PathBuf;
 /// radius, the path comparison, σ_sint from free sintering against the Love–Weber F_s part, a
 /// table from the die path and its continuum closure (docs/rve.md).
 ///
+/// Built with `--features mpi`, `mpirun -np N sinter moduli …` spreads the runs over the ranks
+/// (one run each, round robin; rank 0 writes the study, identical to one process's: docs/mpi.md).
+///
 /// Example: sinter moduli examples/moduli/nial-moduli.toml --json
 /// Example: sinter moduli examples/moduli/nial-moduli-rve.toml --json
+/// Example: mpirun -np 3 target/release/sinter moduli examples/mpi/moduli-die.toml
 #[derive(clap::Args)]
 #[command(verbatim_doc_comment)]
 pub struct Args {
