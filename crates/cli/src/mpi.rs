@@ -2,14 +2,18 @@
 //! `mpirun -np N sinter …` for the studies that spread their runs ([`sinterscale_core::ranks`]).
 //!
 //! The rsmpi crate is used rather than raw FFI: it finds the MPI library (mpicc or pkg-config)
-//! and gives typed collectives. Only two calls are made: an all-gather of one byte per rank at
-//! each meeting, and `MPI_Abort` when a rank panics (so the others do not wait for it forever).
+//! and gives typed collectives. The calls made: an all-gather of one byte per rank at each
+//! meeting, an all-to-all of counts then of words for a decomposed DEM run's messages
+//! ([`Ranks::exchange`]), and `MPI_Abort` when a rank panics (so the others do not wait for it
+//! forever).
 //! The studies call the meeting from one thread at a time (whichever rayon worker runs the
 //! command), hence MPI's `Serialized` threading level.
 
 use anyhow::{bail, Result};
+use mpi::datatype::{Partition, PartitionMut};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
+use mpi::Count;
 use sinterscale_core::ranks::Ranks;
 
 /// The world communicator's ranks (rank and size read once; the communicator is made per call,
@@ -32,6 +36,44 @@ impl Ranks for WorldRanks {
         SimpleCommunicator::world().all_gather_into(&mine, &mut all[..]);
         all.iter().enumerate().filter(|(_, &f)| f != 0).map(|(r, _)| r).collect()
     }
+    fn exchange(&self, out: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
+        assert_eq!(out.len(), self.size, "one message per rank");
+        let world = SimpleCommunicator::world();
+        // the counts first (MPI_Alltoall), then the words (MPI_Alltoallv)
+        let send_counts: Vec<Count> = out.iter().map(|m| m.len() as Count).collect();
+        let mut recv_counts: Vec<Count> = vec![0; self.size];
+        world.all_to_all_into(&send_counts[..], &mut recv_counts[..]);
+        alltoallv(&world, out, send_counts, recv_counts)
+    }
+    fn exchange_sized(&self, out: Vec<Vec<f64>>, sizes: &[usize]) -> Vec<Vec<f64>> {
+        assert_eq!(out.len(), self.size, "one message per rank");
+        let send_counts: Vec<Count> = out.iter().map(|m| m.len() as Count).collect();
+        let recv_counts: Vec<Count> = sizes.iter().map(|&n| n as Count).collect();
+        alltoallv(&SimpleCommunicator::world(), out, send_counts, recv_counts)
+    }
+}
+
+/// One MPI_Alltoallv of the messages `out` (`send_counts` words each), `recv_counts` words from
+/// each rank.
+fn alltoallv(world: &SimpleCommunicator, out: Vec<Vec<f64>>, send_counts: Vec<Count>, recv_counts: Vec<Count>) -> Vec<Vec<f64>> {
+    let displs = |c: &[Count]| -> Vec<Count> {
+        c.iter()
+            .scan(0, |acc, &n| {
+                let d = *acc;
+                *acc += n;
+                Some(d)
+            })
+            .collect()
+    };
+    let (send_displs, recv_displs) = (displs(&send_counts), displs(&recv_counts));
+    let send: Vec<f64> = out.concat();
+    let mut recv = vec![0.0f64; recv_counts.iter().map(|&c| c as usize).sum()];
+    {
+        let sp = Partition::new(&send[..], &send_counts[..], &send_displs[..]);
+        let mut rp = PartitionMut::new(&mut recv[..], &recv_counts[..], &recv_displs[..]);
+        world.all_to_all_varcount_into(&sp, &mut rp);
+    }
+    recv_displs.iter().zip(&recv_counts).map(|(&d, &c)| recv[d as usize..(d + c) as usize].to_vec()).collect()
 }
 
 /// MPI for the life of the process: finalised when dropped (at the end of `main`).

@@ -26,6 +26,27 @@ pub trait Ranks: Send + Sync {
     /// failed, in increasing order (empty when all succeeded). Also a barrier: the runs every
     /// rank wrote before the call are on disk for all after it.
     fn failed(&self, ok: bool) -> Vec<usize>;
+    /// Collective: `out[r]` goes to rank r (`out.len()` is the size; the entry for this rank comes
+    /// back to it); returns `in[r]`, what rank r sent here. The words of a decomposed run's
+    /// messages (positions, states, ids as exact f64s).
+    fn exchange(&self, out: Vec<Vec<f64>>) -> Vec<Vec<f64>>;
+    /// [`Ranks::exchange`] when every rank knows how many words it gets from each (`sizes[r]`
+    /// from rank r): the transport may then skip sending the counts.
+    fn exchange_sized(&self, out: Vec<Vec<f64>>, sizes: &[usize]) -> Vec<Vec<f64>> {
+        let back = self.exchange(out);
+        debug_assert!(back.iter().zip(sizes).all(|(m, &n)| m.len() == n), "messages of other sizes than expected");
+        back
+    }
+
+    /// Collective: the sum of every rank's `x`, added in rank order (the same on every rank, for
+    /// a given number of ranks).
+    fn sum(&self, x: f64) -> f64 {
+        self.exchange(vec![vec![x]; self.size()]).iter().map(|v| v[0]).sum()
+    }
+    /// Collective: true on every rank when `b` is true on any.
+    fn any(&self, b: bool) -> bool {
+        self.sum(f64::from(u8::from(b))) > 0.0
+    }
 
     /// Whether run `k` of a sweep is this rank's (round robin).
     fn owns(&self, k: usize) -> bool {
@@ -62,6 +83,68 @@ impl Ranks for Single {
         } else {
             vec![0]
         }
+    }
+    fn exchange(&self, out: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
+        assert_eq!(out.len(), 1, "one rank: one message, to itself");
+        out
+    }
+}
+
+/// Ranks that are threads of this process ([`Local::team`]): the same collectives as MPI's
+/// through a shared mailbox, for tests and examples of decomposed runs without an MPI library.
+pub struct Local {
+    rank: usize,
+    mail: std::sync::Arc<Mailbox>,
+}
+
+struct Mailbox {
+    size: usize,
+    /// `slots[to][from]`.
+    slots: std::sync::Mutex<Vec<Vec<Option<Vec<f64>>>>>,
+    barrier: std::sync::Barrier,
+}
+
+impl Local {
+    /// `size` ranks; give one to each of `size` threads (each call of a collective then waits for
+    /// all of them).
+    pub fn team(size: usize) -> Vec<Local> {
+        assert!(size >= 1, "at least one rank");
+        let mail = std::sync::Arc::new(Mailbox {
+            size,
+            slots: std::sync::Mutex::new(vec![vec![None; size]; size]),
+            barrier: std::sync::Barrier::new(size),
+        });
+        (0..size).map(|rank| Local { rank, mail: mail.clone() }).collect()
+    }
+}
+
+impl Ranks for Local {
+    fn rank(&self) -> usize {
+        self.rank
+    }
+    fn size(&self) -> usize {
+        self.mail.size
+    }
+    fn failed(&self, ok: bool) -> Vec<usize> {
+        let all = self.exchange(vec![vec![f64::from(u8::from(!ok))]; self.size()]);
+        all.iter().enumerate().filter(|(_, v)| v[0] != 0.0).map(|(r, _)| r).collect()
+    }
+    fn exchange(&self, out: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
+        assert_eq!(out.len(), self.size(), "one message per rank");
+        {
+            let mut slots = self.mail.slots.lock().unwrap_or_else(|e| e.into_inner());
+            for (to, m) in out.into_iter().enumerate() {
+                slots[to][self.rank] = Some(m);
+            }
+        }
+        // everyone has posted; then everyone takes its own row; then the row is free again
+        self.mail.barrier.wait();
+        let mine: Vec<Vec<f64>> = {
+            let mut slots = self.mail.slots.lock().unwrap_or_else(|e| e.into_inner());
+            slots[self.rank].iter_mut().map(|m| m.take().unwrap_or_default()).collect()
+        };
+        self.mail.barrier.wait();
+        mine
     }
 }
 
@@ -119,6 +202,36 @@ mod tests {
             } else {
                 vec![self.0]
             }
+        }
+        fn exchange(&self, out: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
+            out
+        }
+    }
+
+    #[test]
+    fn local_ranks_exchange_and_sum_in_rank_order() {
+        let team = Local::team(3);
+        type Seen = (Vec<Vec<f64>>, f64, bool, Vec<usize>);
+        let got: Vec<Seen> = std::thread::scope(|s| {
+            let hs: Vec<_> = team
+                .iter()
+                .map(|r| {
+                    s.spawn(move || {
+                        let me = r.rank() as f64;
+                        // rank r sends [10 r + to] to rank `to`
+                        let back = r.exchange((0..3).map(|to| vec![10.0 * me + to as f64]).collect());
+                        (back, r.sum(me + 0.5), r.any(r.rank() == 2), r.failed(r.rank() != 1))
+                    })
+                })
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        for (rank, (back, sum, any, failed)) in got.into_iter().enumerate() {
+            let want: Vec<Vec<f64>> = (0..3).map(|from| vec![10.0 * from as f64 + rank as f64]).collect();
+            assert_eq!(back, want, "rank {rank}");
+            assert_eq!(sum, 0.5 + 1.5 + 2.5);
+            assert!(any);
+            assert_eq!(failed, vec![1]);
         }
     }
 

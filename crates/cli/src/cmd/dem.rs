@@ -21,6 +21,9 @@ pub enum Cmd {
     /// OUT/press.csv (time series), OUT/particles.pvd with VTK frames, OUT/checkpoint.bin and
     /// OUT/summary.json. Progress goes to stderr.
     ///
+    /// Built with `--features mpi`, `mpirun -np N sinter dem press …` spreads the steps over N
+    /// ranks by domain decomposition (slabs along the die axis; rank 0 writes; docs/mpi.md).
+    ///
     /// Example: sinter dem press examples/dem/press-paper-30mpa.toml --json
     ///          sinter dem press examples/dem/bench-liggghts.toml --threads 1
     ///          sinter dem press CONFIG.toml --resume dem-press/checkpoint.bin
@@ -244,18 +247,21 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
                 setup.press_steps,
                 pool.current_num_threads()
             ));
+            // under `mpirun -np N` the steps are spread over the ranks (domain decomposition)
+            let ranks = sinterscale_core::ranks::current();
             let s = pool.install(|| match &resume {
-                Some(ck) => press::resume(&setup, ck, &mut |m: &str| ctx.progress(m)),
-                None => press::run(&setup, &mut |m: &str| ctx.progress(m)),
+                Some(ck) => press::resume_on(&setup, ck, ranks, &mut |m: &str| ctx.progress(m)),
+                None => press::run_on(&setup, ranks, &mut |m: &str| ctx.progress(m)),
             })?;
             let text = format!(
-                "{}\n  particles {}, steps {} ({} settle + {} press), threads {}\n  wall {:.3} s, {:.4e} particle-steps/s\n  dt {:.3e} s = {:.3} Rayleigh time = {:.4} Hertz contact time, mass scale {}\n  settled bed top {:.5e} m, final punch height {:.5e} m\n  axial stress {:.5e} Pa, wall stress {:.5e} Pa (ratio {:.4}), bottom stress {:.5e} Pa\n  relative density {:.4} (inner cylinder {:.4}), coordination {:.3}, contacts {} (+{} with walls)\n  quasi-static: kinetic/elastic energy {:.3e}, unbalanced force ratio {:.3e}\n  outputs: {}\n",
+                "{}\n  particles {}, steps {} ({} settle + {} press), threads {}{}\n  wall {:.3} s, {:.4e} particle-steps/s\n  dt {:.3e} s = {:.3} Rayleigh time = {:.4} Hertz contact time, mass scale {}\n  settled bed top {:.5e} m, final punch height {:.5e} m\n  axial stress {:.5e} Pa, wall stress {:.5e} Pa (ratio {:.4}), bottom stress {:.5e} Pa\n  relative density {:.4} (inner cylinder {:.4}), coordination {:.3}, contacts {} (+{} with walls)\n  quasi-static: kinetic/elastic energy {:.3e}, unbalanced force ratio {:.3e}\n  outputs: {}\n",
                 if s.title.is_empty() { "dem press" } else { &s.title },
                 s.particles,
                 s.steps,
                 s.settle_steps,
                 s.press_steps,
                 s.threads,
+                if s.ranks > 1 { format!(" on each of {} ranks", s.ranks) } else { String::new() },
                 s.wall_s,
                 s.particle_steps_per_s,
                 s.dt_s,

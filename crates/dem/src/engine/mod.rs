@@ -8,6 +8,7 @@ pub mod averaging;
 pub mod cell;
 pub mod checkpoint;
 pub mod contacts;
+pub mod decomposed;
 pub mod domain;
 pub mod measure;
 pub mod particles;

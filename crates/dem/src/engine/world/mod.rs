@@ -430,7 +430,7 @@ impl<L: ContactLaw> World<L> {
         });
     }
 
-    fn advance_punch(&mut self) {
+    pub(crate) fn advance_punch(&mut self) {
         let area = self.die.area();
         let (t, dt) = (self.time, self.params.dt);
         if let Some(p) = self.die.punch.as_mut() {
@@ -472,7 +472,7 @@ impl<L: ContactLaw> World<L> {
 
     /// The squared displacement since the last build that triggers a rebuild: (skin/2)² in a die,
     /// (0.4 skin)² in a periodic box (whose strain takes the rest, [`World::advance_cell`]).
-    fn skin_trigger2(&self) -> f64 {
+    pub(crate) fn skin_trigger2(&self) -> f64 {
         let f = if self.cell.is_some() { 0.4 } else { 0.5 };
         (f * self.params.skin).powi(2)
     }
@@ -488,7 +488,7 @@ impl<L: ContactLaw> World<L> {
         }
     }
 
-    fn first_kick_drift(&mut self) {
+    pub(crate) fn first_kick_drift(&mut self) {
         let dt = self.params.dt;
         let half = 0.5 * dt;
         let skin2 = self.skin_trigger2();
@@ -576,7 +576,7 @@ impl<L: ContactLaw> World<L> {
         }
     }
 
-    fn pair_stage(&mut self) {
+    pub(crate) fn pair_stage(&mut self) {
         let job = self.pair_job();
         let n = self.contacts.len();
         // SAFETY: the ranges are disjoint; the particle arrays are not written meanwhile
@@ -590,7 +590,7 @@ impl<L: ContactLaw> World<L> {
 
     /// Accumulates forces, wall contacts and gravity; then the second half-kick, and when
     /// `continue_step`, the first half-kick and drift of the next step.
-    fn particle_stage(&mut self, continue_step: bool) {
+    pub(crate) fn particle_stage(&mut self, continue_step: bool) {
         let job = self.particle_job(continue_step);
         let moved = AtomicBool::new(false);
         // SAFETY: the ranges are disjoint and start at multiples of PUNCH_BLOCK; the pair results

@@ -6,7 +6,7 @@
 
 mod run;
 
-pub use run::{build_world, resume, run, PressSummary, Progress};
+pub use run::{build_world, resume, resume_on, run, run_on, PressSummary, Progress};
 
 use super::config::{Control, Damping, DieConfig, DistributionSection, TableBasis, FORMAT_VERSION};
 use crate::distribution::{Basis, SizeDistribution};

@@ -2,6 +2,7 @@
 //! (the rows of `press.csv`, VTK frames, checkpoints), resumable bit for bit from a checkpoint.
 
 use super::PressSetup;
+use crate::engine::decomposed::run_spread;
 use crate::engine::measure::{InnerCylinder, Measurements};
 use crate::engine::walls::{Die, Punch, PunchControl};
 use crate::engine::world::World;
@@ -9,6 +10,7 @@ use crate::laws::HertzMindlin;
 use crate::process::outputs::{due, frame_cold, interval_or_none, steps_to_next, Boundary, FrameSet, Observer, VtkFrames};
 use serde::{Deserialize, Serialize};
 use sinterscale_core::io::{write_json, Table};
+use sinterscale_core::ranks::{Ranks, Single};
 use sinterscale_core::InputError;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -23,6 +25,8 @@ pub struct PressSummary {
     pub settle_steps: u64,
     pub press_steps: u64,
     pub threads: usize,
+    /// MPI ranks the steps were spread over (1: this process alone).
+    pub ranks: usize,
     pub wall_s: f64,
     pub particle_steps_per_s: f64,
     pub dt_s: f64,
@@ -120,7 +124,14 @@ pub fn build_world(s: &PressSetup) -> World<HertzMindlin> {
 /// Runs settling and pressing, writing outputs into `s.out_dir`; `progress` gets a line now and
 /// then. The caller chooses the thread pool (the run is the same for any number of threads).
 pub fn run(s: &PressSetup, progress: &mut dyn FnMut(&str)) -> Result<PressSummary, InputError> {
-    run_from(s, None, progress)
+    run_from(s, None, &Single, progress)
+}
+
+/// [`run`] with its steps spread over `ranks` by domain decomposition
+/// ([`crate::engine::decomposed`]); every rank calls it with the same setup. Rank 0 writes the
+/// outputs; the others write nothing. One rank: [`run`], bit for bit.
+pub fn run_on(s: &PressSetup, ranks: &dyn Ranks, progress: &mut dyn FnMut(&str)) -> Result<PressSummary, InputError> {
+    run_from(s, None, ranks, progress)
 }
 
 /// Where a run stands, stored with each checkpoint.
@@ -141,6 +152,12 @@ pub struct Progress {
 /// Resumes the run of `s` from a checkpoint written by it (`OUT/checkpoint.bin`): the result is
 /// bit for bit the one of the uninterrupted run. The earlier rows of `OUT/press.csv` are kept.
 pub fn resume(s: &PressSetup, checkpoint: &Path, progress: &mut dyn FnMut(&str)) -> Result<PressSummary, InputError> {
+    resume_on(s, checkpoint, &Single, progress)
+}
+
+/// [`resume`] spread over `ranks` (as [`run_on`]); the checkpoint, one file written by rank 0,
+/// resumes on any number of ranks.
+pub fn resume_on(s: &PressSetup, checkpoint: &Path, ranks: &dyn Ranks, progress: &mut dyn FnMut(&str)) -> Result<PressSummary, InputError> {
     let (w, extra, made_with) = crate::engine::checkpoint::load_with_config(checkpoint, s.law.clone())?;
     let bad = |m: &str| InputError::File { file: checkpoint.to_path_buf(), message: m.to_string() };
     sinterscale_core::checkpoint::Checkpoint::new("dem", 0, made_with, Vec::new())
@@ -150,7 +167,7 @@ pub fn resume(s: &PressSetup, checkpoint: &Path, progress: &mut dyn FnMut(&str))
     if w.particles.len() != s.packing.len() {
         return Err(bad(&format!("has {} particles, the config {}", w.particles.len(), s.packing.len())));
     }
-    run_from(s, Some((w, pr)), progress)
+    run_from(s, Some((w, pr)), ranks, progress)
 }
 
 /// The rows of `press.csv`: every `csv_every` steps of the world and at the end of each phase.
@@ -190,16 +207,18 @@ fn phase_run(
     steps: u64,
     pr: &mut Progress,
     out: &mut PressOutputs,
+    ranks: &dyn Ranks,
     progress: &mut dyn FnMut(&str),
 ) -> Result<(), InputError> {
     let n = w.particles.len();
+    let root = ranks.is_root();
     let mut last_print = Instant::now();
     let phase = pr.phase as f64;
     out.rows.phase = phase;
     while pr.done < steps {
         let k = (steps - pr.done).min(steps_to_next(w.step, [out.rows.interval(), out.frames.interval(), out.checkpoint_every]));
         let t0 = Instant::now();
-        w.run(k);
+        run_spread(w, k, ranks);
         pr.wall_s += t0.elapsed().as_secs_f64();
         pr.done += k;
         if !w.particles.pos.iter().all(|x| x.is_finite()) || !w.particles.kinetic_energy().is_finite() {
@@ -211,8 +230,10 @@ fn phase_run(
         }
         let boundaries: &[Boundary] = if pr.done == steps { &[Boundary::PhaseEnd] } else { &[] };
         out.rows.observe(w, w.step, boundaries)?;
-        out.frames.observe(w, w.step, &[])?;
-        if due(w.step, out.checkpoint_every) {
+        if root {
+            out.frames.observe(w, w.step, &[])?;
+        }
+        if root && due(w.step, out.checkpoint_every) {
             // the rows first: a run killed between the two writes resumes from the previous
             // checkpoint and cuts the rows back to it; the other order lost the rows since then
             out.rows.table.write_csv(&out.csv)?;
@@ -241,10 +262,15 @@ fn phase_run(
 fn run_from(
     s: &PressSetup,
     resumed: Option<(World<HertzMindlin>, Progress)>,
+    ranks: &dyn Ranks,
     progress: &mut dyn FnMut(&str),
 ) -> Result<PressSummary, InputError> {
     let dir = &s.out_dir;
-    std::fs::create_dir_all(dir).map_err(|source| InputError::Write { path: dir.clone(), source })?;
+    // rank 0 writes; every rank holds the whole world between the spread chunks and measures it
+    let root = ranks.is_root();
+    if root {
+        std::fs::create_dir_all(dir).map_err(|source| InputError::Write { path: dir.clone(), source })?;
+    }
     let csv = dir.join("press.csv");
     let ckpt = dir.join("checkpoint.bin");
     let mut out = PressOutputs {
@@ -273,16 +299,20 @@ fn run_from(
             let mut w = build_world(s);
             w.compute_forces();
             out.rows.table.push(row(&w.measure(Some(s.inner)), 0.0));
-            out.frames.frame(&w)?;
+            if root {
+                out.frames.frame(&w)?;
+            }
             (w, Progress { phase: 0, done: 0, settled_top_m: f64::NAN, punch_start_m: f64::NAN, wall_s: 0.0 })
         }
     };
     let n = w.particles.len();
     if pr.phase == 0 {
-        phase_run(s, &mut w, s.settle_steps, &mut pr, &mut out, progress)?;
+        phase_run(s, &mut w, s.settle_steps, &mut pr, &mut out, ranks, progress)?;
         let settled_top = (0..n).map(|i| w.particles.pos[i].z + w.particles.radius[i]).fold(0.0, f64::max);
         progress(&format!("settled: top of the bed at {settled_top:.5e} m after {} steps", s.settle_steps));
-        out.frames.at_boundary(&w, Boundary::Settled)?;
+        if root {
+            out.frames.at_boundary(&w, Boundary::Settled)?;
+        }
         let punch_start = settled_top + s.gap;
         w.die.punch = Some(Punch::new(punch_start, s.control.clone()));
         // time of the schedule counts from the start of pressing
@@ -294,12 +324,14 @@ fn run_from(
         w.compute_forces();
         pr = Progress { phase: 1, done: 0, settled_top_m: settled_top, punch_start_m: punch_start, wall_s: pr.wall_s };
     }
-    phase_run(s, &mut w, s.press_steps, &mut pr, &mut out, progress)?;
+    phase_run(s, &mut w, s.press_steps, &mut pr, &mut out, ranks, progress)?;
     let (settled_top, punch_start, wall) = (pr.settled_top_m, pr.punch_start_m, pr.wall_s);
     let m = w.measure(Some(s.inner));
-    out.frames.finish(&w, w.step)?;
-    out.rows.table.write_csv(&csv)?;
-    crate::engine::checkpoint::save(&ckpt, &w, &serde_json::to_value(pr).expect("plain data"), s.config_hash)?;
+    if root {
+        out.frames.finish(&w, w.step)?;
+        out.rows.table.write_csv(&csv)?;
+        crate::engine::checkpoint::save(&ckpt, &w, &serde_json::to_value(pr).expect("plain data"), s.config_hash)?;
+    }
     let steps = s.settle_steps + s.press_steps;
     let warnings: Vec<String> = super::pressure_shortfall(s.target_pressure, m.axial_stress_pa).into_iter().collect();
     for w in &warnings {
@@ -313,6 +345,7 @@ fn run_from(
         settle_steps: s.settle_steps,
         press_steps: s.press_steps,
         threads: rayon::current_num_threads(),
+        ranks: ranks.size(),
         wall_s: wall,
         particle_steps_per_s: n as f64 * steps as f64 / wall.max(1e-12),
         dt_s: s.params.dt,
@@ -346,7 +379,9 @@ fn run_from(
         checkpoint: ckpt,
         final_state: m,
     };
-    write_json(&dir.join("summary.json"), &summary)?;
+    if root {
+        write_json(&dir.join("summary.json"), &summary)?;
+    }
     Ok(summary)
 }
 

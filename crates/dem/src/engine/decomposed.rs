@@ -1,0 +1,458 @@
+//! A die world's steps spread over ranks by spatial domain decomposition (issue 19; the plan is
+//! in docs/mpi.md, "Domain decomposition").
+//!
+//! [`run_spread`] advances a whole world, which every rank holds (the same input read by every
+//! rank), by `nsteps` steps:
+//!
+//! 1. each rank takes its slab's spheres and their ghosts ([`Slabs::members`]) and the contact
+//!    states among them, and lists its pairs;
+//! 2. each step: the first half-kick and drift of every local sphere (a ghost's force is its
+//!    owner's, so a ghost moves as its owner moves it, bit for bit); the ranks agree whether any
+//!    sphere moved far enough for a rebuild (each rank foresaw it for its own spheres at the end
+//!    of the last step, and said so in the forward message); the punch moves with the force of the last step;
+//!    at a rebuild, spheres and contact states migrate to their new owners and ghosts
+//!    ([`KeyedState`]: by ids, from the rank that owns the lower id) and each rank sorts and lists
+//!    its pairs; the pair and particle stages of the rank's world; the punch force summed over the
+//!    owned spheres and over the ranks (in rank order); the ghosts' positions, velocities, forces
+//!    and torques from their owners (forward communication);
+//! 3. at the end, every rank gathers every rank's owned spheres and the contact states and pair
+//!    results of the pairs each owns, into the whole world again (sorted by id).
+//!
+//! So a process that measures and writes between calls (rows, frames, checkpoints) works on a
+//! whole world, as on one rank, and a checkpoint is one file that resumes on any rank count.
+//! The whole world's memory is on every rank: this suits machines of a few ranks; the plan for
+//! many (distributed I/O, no replicated world) is in docs/mpi.md.
+//!
+//! A pair across a cut is evaluated on both ranks, each from its own numbering: its two copies of
+//! the state agree to round-off, and the owner of the lower id is the one kept at a migration.
+//! One rank runs the world's own `run`: the results are those of the serial engine, bit for bit.
+//! On more ranks the sums run in another order, so the results agree to round-off at first, and
+//! a granular assembly's chaos grows such differences over a long run (tests/decomposed.rs
+//! states the bounds of the pressing benchmark).
+
+use crate::engine::domain::{halo_width, KeyedState, Slabs};
+use crate::engine::walls::N_WALLS;
+use crate::engine::world::{WallOut, World};
+use crate::laws::{ContactLaw, ContactState, PairOut};
+use crate::Particles;
+use glam::DVec3;
+use sinterscale_core::ranks::Ranks;
+use std::time::Instant;
+
+/// What a spread run did (the same on every rank, but `ghosts`, which is this rank's).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SpreadStats {
+    /// Rebuilds of the rank worlds (all ranks rebuild together), the first one included.
+    pub rebuilds: u64,
+    /// Spheres that changed owner at the rebuilds, over all ranks.
+    pub migrations: u64,
+    /// Carried contact states that found no pair, over all ranks (an alarm: stays 0).
+    pub lost_states: u64,
+    /// This rank's ghosts at the last rebuild.
+    pub ghosts: usize,
+}
+
+/// Advances the whole world `w` (the same on every rank) by `nsteps` steps spread over `ranks`;
+/// afterwards every rank holds the same whole world again. One rank: `w.run(nsteps)`. A die world
+/// only; every rank must call it with the same world and `nsteps`.
+pub fn run_spread<L: ContactLaw + Clone>(w: &mut World<L>, nsteps: u64, ranks: &dyn Ranks) -> SpreadStats {
+    if ranks.size() <= 1 || nsteps == 0 {
+        let (r0, l0) = (w.rebuilds, w.lost_states);
+        w.run(nsteps);
+        return SpreadStats { rebuilds: w.rebuilds - r0, migrations: 0, lost_states: w.lost_states - l0, ghosts: 0 };
+    }
+    assert!(w.cell.is_none(), "periodic worlds are not decomposed");
+    if !w.flags().0 {
+        // forces at the start, as `run` computes them (every rank alike)
+        w.compute_forces();
+    }
+    let mut rank = RankWorld::take(w, ranks);
+    for _ in 0..nsteps {
+        rank.step(ranks);
+    }
+    let stats = SpreadStats {
+        rebuilds: rank.rebuilds,
+        migrations: ranks.sum(rank.migrations as f64) as u64,
+        lost_states: ranks.sum(rank.w.lost_states as f64) as u64,
+        ghosts: rank.owned.iter().filter(|&&o| !o).count(),
+    };
+    rank.gather_into(w, ranks);
+    w.rebuilds += stats.rebuilds;
+    w.lost_states += stats.lost_states;
+    stats
+}
+
+/// One rank's share: its world (owned spheres and ghosts), and who is whose.
+struct RankWorld<L: ContactLaw> {
+    w: World<L>,
+    slabs: Slabs,
+    halo: f64,
+    /// By local index: owned here (else a ghost).
+    owned: Vec<bool>,
+    /// `send[r]`: local indices of the owned spheres rank r holds as ghosts, by increasing id.
+    send: Vec<Vec<u32>>,
+    /// `recv[r]`: local indices of the ghosts rank r owns, by increasing id.
+    recv: Vec<Vec<u32>>,
+    rebuilds: u64,
+    migrations: u64,
+    /// The next step's drift triggers a rebuild (as every rank's owners foresaw it).
+    rebuild_due: bool,
+}
+
+/// Words of a sphere's kinematics in the forward communication.
+const KINEMATIC_WORDS: usize = 15;
+
+impl<L: ContactLaw + Clone> RankWorld<L> {
+    fn take(whole: &World<L>, ranks: &dyn Ranks) -> Self {
+        let slabs = Slabs::even(&whole.particles.pos, ranks.size());
+        let halo = halo_width(whole);
+        let (mut take, ghosts) = slabs.members(ranks.rank(), &whole.particles.pos, halo);
+        take.extend(ghosts);
+        // by id, as after a migration
+        take.sort_unstable_by_key(|&i| whole.particles.id[i]);
+        let mut w = whole.sub_world(&take, &whole.states_by_id());
+        for (k, &i) in take.iter().enumerate() {
+            w.wall_out[k] = whole.wall_out[i];
+        }
+        let mut r = RankWorld {
+            w,
+            slabs,
+            halo,
+            owned: Vec::new(),
+            send: Vec::new(),
+            recv: Vec::new(),
+            rebuilds: 0,
+            migrations: 0,
+            rebuild_due: false,
+        };
+        r.w.rebuild();
+        r.rebuilds = 1;
+        r.index(ranks);
+        // the forces are the whole world's (copied with the spheres)
+        r.w.set_flags(true, false);
+        r.rebuild_due = ranks.any(r.drifts_far());
+        r
+    }
+
+    /// Whether a centre at `x` is rank `d`'s: owned, or within the halo of its slab.
+    fn member(&self, d: usize, x: DVec3) -> bool {
+        let c = x.to_array()[self.slabs.axis];
+        let lo = if d == 0 { f64::NEG_INFINITY } else { self.slabs.cuts[d - 1] };
+        let hi = self.slabs.cuts.get(d).copied().unwrap_or(f64::INFINITY);
+        c >= lo - self.halo && c < hi + self.halo
+    }
+
+    /// Owners and the forward lists, after a rebuild (positions as at the rebuild).
+    fn index(&mut self, ranks: &dyn Ranks) {
+        let (me, size) = (ranks.rank(), ranks.size());
+        let p = &self.w.particles;
+        let n = p.len();
+        self.owned = (0..n).map(|i| self.slabs.owner(p.pos[i]) == me).collect();
+        let mut by_id: Vec<u32> = (0..n as u32).collect();
+        by_id.sort_unstable_by_key(|&i| p.id[i as usize]);
+        let (mut send, mut recv) = (vec![Vec::new(); size], vec![Vec::new(); size]);
+        for &i in &by_id {
+            let x = p.pos[i as usize];
+            if self.owned[i as usize] {
+                for d in (0..size).filter(|&d| d != me && self.member(d, x)) {
+                    send[d].push(i);
+                }
+            } else {
+                recv[self.slabs.owner(x)].push(i);
+            }
+        }
+        (self.send, self.recv) = (send, recv);
+    }
+
+    fn step(&mut self, ranks: &dyn Ranks) {
+        let t0 = Instant::now();
+        self.w.first_kick_drift();
+        // whether any sphere moved far enough: every rank's owners said so in the last forward
+        // message (the drift of a sphere is the same arithmetic on every rank that holds it)
+        debug_assert!(self.rebuild_due || !self.w.flags().1, "a drift that no owner foresaw");
+        let need = std::mem::take(&mut self.rebuild_due);
+        self.w.times.integrate += t0.elapsed();
+        let t1 = Instant::now();
+        self.w.advance_punch();
+        self.w.times.punch += t1.elapsed();
+        self.w.time += self.w.params.dt;
+        self.w.step += 1;
+        if need {
+            let t = Instant::now();
+            self.migrate(ranks);
+            self.w.times.neighbour += t.elapsed();
+        }
+        let t2 = Instant::now();
+        self.w.pair_stage();
+        let t3 = Instant::now();
+        self.w.times.pairs += t3 - t2;
+        self.w.particle_stage(false);
+        // the punch's reaction: the owned spheres' share, then every rank's in rank order
+        let mine: f64 = (0..self.owned.len()).filter(|&i| self.owned[i]).map(|i| self.w.wall_out[i].punch.z).sum();
+        let (total, far) = self.forward(ranks, mine, self.drifts_far());
+        if let Some(p) = self.w.die.punch.as_mut() {
+            p.force = -total;
+        }
+        self.rebuild_due = far;
+        self.w.times.particles += t3.elapsed();
+    }
+
+    /// Whether the next step's drift takes an owned sphere beyond the list's trigger (the
+    /// arithmetic of the drift, so that it says what the drift will find).
+    fn drifts_far(&self) -> bool {
+        let p = &self.w.particles;
+        let (dt, half, skin2) = (self.w.params.dt, 0.5 * self.w.params.dt, self.w.skin_trigger2());
+        (0..p.len()).any(|i| {
+            if !self.owned[i] {
+                return false;
+            }
+            let v = p.vel[i] + half * p.inv_mass[i] * p.force[i];
+            let x = p.pos[i] + dt * v;
+            (x - self.w.ref_pos[i]).length_squared() > skin2
+        })
+    }
+
+    /// The ghosts' kinematics and forces from their owners; returns the sum over ranks of `x`
+    /// and whether `far` is true on any rank.
+    fn forward(&mut self, ranks: &dyn Ranks, x: f64, far: bool) -> (f64, bool) {
+        let p = &self.w.particles;
+        let out: Vec<Vec<f64>> = self
+            .send
+            .iter()
+            .map(|list| {
+                let mut m = Vec::with_capacity(2 + KINEMATIC_WORDS * list.len());
+                m.push(x);
+                m.push(f64::from(u8::from(far)));
+                for &i in list {
+                    let i = i as usize;
+                    for v in [p.pos[i], p.vel[i], p.omega[i], p.force[i], p.torque[i]] {
+                        m.extend_from_slice(&v.to_array());
+                    }
+                }
+                m
+            })
+            .collect();
+        let sizes: Vec<usize> = self.recv.iter().map(|l| 2 + KINEMATIC_WORDS * l.len()).collect();
+        let back = ranks.exchange_sized(out, &sizes);
+        let (mut total, mut any) = (0.0, false);
+        let p = &mut self.w.particles;
+        for (list, m) in self.recv.iter().zip(&back) {
+            total += m[0];
+            any |= m[1] != 0.0;
+            for (k, &i) in list.iter().enumerate() {
+                let i = i as usize;
+                let v = |j: usize| DVec3::from_slice(&m[2 + KINEMATIC_WORDS * k + 3 * j..]);
+                (p.pos[i], p.vel[i], p.omega[i], p.force[i], p.torque[i]) = (v(0), v(1), v(2), v(3), v(4));
+            }
+        }
+        (total, any)
+    }
+
+    /// The states of the pairs whose lower id this rank owns (the copies that are kept).
+    fn own_states(&self) -> Vec<(KeyedState<L::State>, usize, usize)> {
+        let p = &self.w.particles;
+        let mut local: Vec<(u32, u32)> = p.id.iter().enumerate().map(|(k, &id)| (id, k as u32)).collect();
+        local.sort_unstable();
+        let index_of = |id: u32| local[local.binary_search_by_key(&id, |e| e.0).expect("a listed sphere")].1 as usize;
+        self.w.states_by_id().into_iter().map(|k| (k, index_of(k.ids[0]), index_of(k.ids[1]))).filter(|&(_, a, _)| self.owned[a]).collect()
+    }
+
+    /// A rebuild across ranks: every owned sphere and every kept state goes to the ranks whose
+    /// slab or halo holds it now; each rank then sorts and lists its new set.
+    fn migrate(&mut self, ranks: &dyn Ranks) {
+        let (me, size) = (ranks.rank(), ranks.size());
+        let states = self.own_states();
+        let p = &self.w.particles;
+        let mut spheres: Vec<Vec<f64>> = vec![Vec::new(); size];
+        let mut keyed: Vec<Vec<f64>> = vec![Vec::new(); size];
+        for i in (0..p.len()).filter(|&i| self.owned[i]) {
+            let x = p.pos[i];
+            if self.slabs.owner(x) != me {
+                self.migrations += 1;
+            }
+            for d in (0..size).filter(|&d| self.member(d, x)) {
+                pack_sphere(&self.w, i, &mut spheres[d]);
+            }
+        }
+        for (k, a, b) in &states {
+            for d in (0..size).filter(|&d| self.member(d, p.pos[*a]) && self.member(d, p.pos[*b])) {
+                pack_state(k, &mut keyed[d]);
+            }
+        }
+        let out: Vec<Vec<f64>> = spheres
+            .into_iter()
+            .zip(keyed)
+            .map(|(s, k)| {
+                let mut m = vec![s.len() as f64];
+                m.extend(s);
+                m.extend(k);
+                m
+            })
+            .collect();
+        let back = ranks.exchange(out);
+        let mut records: Vec<&[f64]> = Vec::new();
+        let mut states: Vec<KeyedState<L::State>> = Vec::new();
+        let words = sphere_words::<L::State>();
+        for m in &back {
+            let ns = m[0] as usize;
+            records.extend(m[1..1 + ns].chunks_exact(words));
+            states.extend(m[1 + ns..].chunks_exact(2 + L::State::WORDS).map(unpack_state::<L::State>));
+        }
+        records.sort_unstable_by_key(|r| r[0] as u32);
+        states.sort_unstable_by_key(|k| k.ids);
+        self.w.adopt(&records, &states);
+        self.w.rebuild();
+        self.rebuilds += 1;
+        self.index(ranks);
+    }
+
+    /// Every rank's owned spheres and kept pairs (with their last results) into `whole`, on every
+    /// rank; the spheres sorted by id.
+    fn gather_into(self, whole: &mut World<L>, ranks: &dyn Ranks) {
+        let mut m = Vec::new();
+        let owned: Vec<usize> = (0..self.owned.len()).filter(|&i| self.owned[i]).collect();
+        m.push(owned.len() as f64);
+        for &i in &owned {
+            pack_sphere(&self.w, i, &mut m);
+        }
+        // each pair that interacted or holds a state, from the rank that owns its lower id
+        let c = &self.w.contacts;
+        let p = &self.w.particles;
+        for (k, &[a, b]) in c.pairs.iter().enumerate() {
+            let (a, b) = (a as usize, b as usize);
+            let (lo, hi) = if p.id[a] < p.id[b] { (a, b) } else { (b, a) };
+            if !self.owned[lo] || (c.live[k] == 0 && c.state[k].is_fresh()) {
+                continue;
+            }
+            let flip = lo != a;
+            let state = if flip { c.state[k].mirrored() } else { c.state[k] };
+            pack_state(&KeyedState { ids: [p.id[lo], p.id[hi]], state }, &mut m);
+            // the result seen from the lower id: the force on it flips, n × F_t does not
+            let o = c.out[k];
+            let f = if flip { -o.f } else { o.f };
+            m.extend_from_slice(&f.to_array());
+            m.extend_from_slice(&o.c.to_array());
+            m.push(o.h);
+            m.push(c.live[k] as f64);
+        }
+        let back = ranks.exchange(vec![m; ranks.size()]);
+        let words = sphere_words::<L::State>();
+        let mut records: Vec<&[f64]> = Vec::new();
+        let mut pairs: Vec<(KeyedState<L::State>, PairOut, u8)> = Vec::new();
+        for m in &back {
+            let ns = m[0] as usize * words;
+            records.extend(m[1..1 + ns].chunks_exact(words));
+            for r in m[1 + ns..].chunks_exact(2 + L::State::WORDS + 8) {
+                let (k, o) = r.split_at(2 + L::State::WORDS);
+                let out = PairOut { f: DVec3::from_slice(o), c: DVec3::from_slice(&o[3..]), h: o[6] };
+                pairs.push((unpack_state::<L::State>(k), out, o[7] as u8));
+            }
+        }
+        records.sort_unstable_by_key(|r| r[0] as u32);
+        pairs.sort_unstable_by_key(|e| e.0.ids);
+        let keyed: Vec<KeyedState<L::State>> = pairs.iter().map(|e| e.0).collect();
+        whole.adopt(&records, &keyed);
+        // the pairs' last results, so that the whole world measures as after `run`
+        let c = &mut whole.contacts;
+        for (k, e) in pairs.iter().enumerate() {
+            c.out[k] = e.1;
+            c.live[k] = e.2;
+        }
+        c.derive_second_order();
+        whole.die = self.w.die.clone();
+        whole.time = self.w.time;
+        whole.step = self.w.step;
+        let t = self.w.times;
+        whole.times.integrate += t.integrate;
+        whole.times.punch += t.punch;
+        whole.times.neighbour += t.neighbour;
+        whole.times.pairs += t.pairs;
+        whole.times.particles += t.particles;
+        // forces valid; the list is the gathered pairs', rebuilt before the next step
+        whole.set_flags(true, true);
+    }
+}
+
+/// Words of a sphere's record: id, kinematics and forces, radius, masses and inertias, material,
+/// wall states, wall results.
+fn sphere_words<S: ContactState>() -> usize {
+    1 + KINEMATIC_WORDS + 5 + 1 + N_WALLS * S::WORDS + 11
+}
+
+fn pack_sphere<L: ContactLaw>(w: &World<L>, i: usize, m: &mut Vec<f64>) {
+    let p = &w.particles;
+    m.push(p.id[i] as f64);
+    for v in [p.pos[i], p.vel[i], p.omega[i], p.force[i], p.torque[i]] {
+        m.extend_from_slice(&v.to_array());
+    }
+    m.extend_from_slice(&[p.radius[i], p.mass[i], p.inv_mass[i], p.inertia[i], p.inv_inertia[i], p.material[i] as f64]);
+    for s in &w.wall_state[N_WALLS * i..N_WALLS * (i + 1)] {
+        s.pack(m);
+    }
+    let o = w.wall_out[i];
+    m.extend_from_slice(&o.bottom.to_array());
+    m.extend_from_slice(&o.cylinder.to_array());
+    m.push(o.cylinder_normal);
+    m.extend_from_slice(&o.punch.to_array());
+    m.push(o.touching as f64);
+}
+
+fn pack_state<S: ContactState>(k: &KeyedState<S>, m: &mut Vec<f64>) {
+    m.push(k.ids[0] as f64);
+    m.push(k.ids[1] as f64);
+    k.state.pack(m);
+}
+
+fn unpack_state<S: ContactState>(r: &[f64]) -> KeyedState<S> {
+    KeyedState { ids: [r[0] as u32, r[1] as u32], state: S::unpack(&r[2..2 + S::WORDS]) }
+}
+
+impl<L: ContactLaw> World<L> {
+    /// Replaces the spheres by `records` (sphere records, sorted by id) and installs `states`
+    /// (keyed by ids, sorted) as the current pair list; the caller rebuilds or sets the results.
+    fn adopt(&mut self, records: &[&[f64]], states: &[KeyedState<L::State>]) {
+        let sw = L::State::WORDS;
+        let mut p = Particles::new();
+        let mut wall_state = Vec::with_capacity(N_WALLS * records.len());
+        let mut wall_out = Vec::with_capacity(records.len());
+        for r in records {
+            let v = |j: usize| DVec3::from_slice(&r[1 + 3 * j..]);
+            let s = &r[1 + KINEMATIC_WORDS..];
+            p.id.push(r[0] as u32);
+            p.pos.push(v(0));
+            p.vel.push(v(1));
+            p.omega.push(v(2));
+            p.force.push(v(3));
+            p.torque.push(v(4));
+            p.radius.push(s[0]);
+            p.mass.push(s[1]);
+            p.inv_mass.push(s[2]);
+            p.inertia.push(s[3]);
+            p.inv_inertia.push(s[4]);
+            p.material.push(s[5] as u16);
+            let ws = &s[6..6 + N_WALLS * sw];
+            wall_state.extend(ws.chunks_exact(sw.max(1)).take(N_WALLS).map(L::State::unpack));
+            if sw == 0 {
+                wall_state.extend((0..N_WALLS).map(|_| L::State::default()));
+            }
+            let o = &s[6 + N_WALLS * sw..];
+            wall_out.push(WallOut {
+                bottom: DVec3::from_slice(o),
+                cylinder: DVec3::from_slice(&o[3..]),
+                cylinder_normal: o[6],
+                punch: DVec3::from_slice(&o[7..]),
+                touching: o[10] as u8,
+            });
+        }
+        let n = p.len();
+        let index_of = |id: u32| p.id.binary_search(&id).ok().map(|k| k as u32);
+        let carry: Vec<([u32; 2], L::State)> =
+            states.iter().filter_map(|k| Some(([index_of(k.ids[0])?, index_of(k.ids[1])?], k.state))).collect();
+        let pairs: Vec<[u32; 2]> = carry.iter().map(|e| e.0).collect();
+        self.lost_states += self.contacts.install(n, pairs, &carry) as u64;
+        self.particles = p;
+        self.wall_state = wall_state;
+        self.wall_out = wall_out;
+        self.ref_pos = self.particles.pos.clone();
+    }
+}
