@@ -179,3 +179,76 @@ fn a_failed_run_fails_every_rank_and_other_commands_are_refused() {
     assert!(!ok, "{out}");
     assert!(err.contains("only `sinter md diffusion` and `sinter moduli` spread their runs"), "{err}");
 }
+
+/// The summary of a `sinter dem press --json` run.
+fn press_summary(out: &str) -> serde_json::Value {
+    let v: serde_json::Value = serde_json::from_str(out).unwrap_or_else(|e| panic!("not one JSON summary ({e}): {out}"));
+    v.get("summary").cloned().unwrap_or(v)
+}
+
+/// The domain decomposition through the command line: examples/mpi/press.toml (800 spheres,
+/// 30,000 settling and 30,000 servo steps to 30 MPa) on 2 ranks presses as on one, within the
+/// tolerance of tests/decomposed.rs in the DEM crate (1 % on the punch height and the density,
+/// 0.15 on the coordination; measured here 0.55 %, 0.55 % and 0.035). Rank 0 writes the
+/// outputs and prints the summary once.
+#[test]
+fn two_ranks_press_as_one_does() {
+    let (a, b) = twins(&[]);
+    let cfg = example("press.toml");
+    let (ok, sa, err) = common::sinter(&["dem", "press", &cfg, "--threads", "1", "--out", "out", "--json"], a.path());
+    assert!(ok, "one rank: {err}");
+    let (ok, sb, err) = mpirun(2, &["dem", "press", &cfg, "--threads", "1", "--out", "out", "--json"], b.path());
+    assert!(ok, "2 ranks: {err}");
+    let (one, two) = (press_summary(&sa), press_summary(&sb));
+    assert_eq!((one["ranks"].as_u64(), two["ranks"].as_u64()), (Some(1), Some(2)));
+    let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k} in {v}"));
+    for k in ["final_punch_height_m", "relative_density"] {
+        let (x, y) = (f(&one, k), f(&two, k));
+        assert!(((x - y) / x).abs() < 0.01, "{k}: {x} on one rank, {y} on two");
+    }
+    assert!((f(&one, "coordination") - f(&two, "coordination")).abs() < 0.15);
+    assert_eq!(two["lost_contact_states"].as_u64(), Some(0));
+    assert!((f(&two, "axial_stress_pa") / 30e6 - 1.0).abs() < 0.01, "the servo holds 30 MPa: {two}");
+    for n in ["press.csv", "checkpoint.bin", "summary.json", "particles.pvd"] {
+        assert!(b.path().join("out").join(n).exists(), "{n}");
+    }
+    // as many rows and frames as one rank writes
+    let rows = |d: &Path| std::fs::read_to_string(d.join("out/press.csv")).unwrap().lines().count();
+    assert_eq!(rows(a.path()), rows(b.path()));
+}
+
+/// A pressing interrupted on 2 ranks (its checkpoint: one file, the whole world, written by rank
+/// 0) resumes on 2 ranks to the uninterrupted 2-rank run bit for bit, and on 1 rank to a run
+/// within the tolerance above.
+#[test]
+fn a_pressing_resumes_on_another_rank_count() {
+    let (a, b) = twins(&[]);
+    let cfg = example("press.toml");
+    let args = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = ["dem", "press", &cfg, "--threads", "1", "--out", "out", "--json"].iter().map(|s| s.to_string()).collect();
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let run = |np: usize, args: Vec<String>, dir: &Path| {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        let (ok, out, err) = mpirun(np, &a, dir);
+        assert!(ok, "{np} ranks, {a:?}: {err}");
+        press_summary(&out)
+    };
+    let straight = run(2, args(&[]), a.path());
+    run(2, args(&["--press-steps", "10000"]), b.path());
+    let ck = b.path().join("out/checkpoint.bin").display().to_string();
+    let copy = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(copy.path().join("out")).unwrap();
+    for n in ["checkpoint.bin", "press.csv"] {
+        std::fs::copy(b.path().join("out").join(n), copy.path().join("out").join(n)).unwrap();
+    }
+    let ck_copy = copy.path().join("out/checkpoint.bin").display().to_string();
+    let resumed = run(2, args(&["--resume", &ck]), b.path());
+    assert_eq!(straight["final_punch_height_m"], resumed["final_punch_height_m"]);
+    same_files(&a.path().join("out"), &b.path().join("out"), &["press.csv"]);
+    let on_one = run(1, args(&["--resume", &ck_copy]), copy.path());
+    assert_eq!(on_one["ranks"].as_u64(), Some(1));
+    let f = |v: &serde_json::Value| v["final_punch_height_m"].as_f64().unwrap();
+    assert!(((f(&straight) - f(&on_one)) / f(&straight)).abs() < 0.01, "{} against {}", f(&on_one), f(&straight));
+}
