@@ -2,7 +2,9 @@
 # Side-by-side DEM benchmark: the LIGGGHTS cold-pressing problem of
 # $SINTERSCALE_SHARED/reference/dem-liggghts (default ../shared next to the repository) run through
 # LIGGGHTS (1 MPI rank; add --mpi2 for 2 ranks too) and through `sinter dem press
-# examples/dem/bench-liggghts.toml` with 1 and 2 threads, in one invocation on the same machine.
+# examples/dem/bench-liggghts.toml` with 1 and 2 threads (and with --mpi2 on 2 MPI ranks of one
+# thread each: the domain decomposition, sinter built with --features mpi), in one invocation on
+# the same machine.
 # Prints particle-steps/s of each (LIGGGHTS: its own loop timers; ours: the stepping wall time),
 # the ratios, and the final punch positions.
 #
@@ -37,7 +39,12 @@ if [ $SKIP = 0 ] && ! command -v liggghts >/dev/null; then
   echo "error: liggghts not found; install it with: apt-get install -y liggghts (or pass --skip-liggghts)" >&2
   exit 2
 fi
-(cd "$ROOT" && cargo build --release -p sinterscale-cli >&2)
+if [ $MPI2 = 1 ]; then
+  (cd "$ROOT" && cargo build --release -p sinterscale-cli --features mpi >&2)
+else
+  (cd "$ROOT" && cargo build --release -p sinterscale-cli >&2)
+fi
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 SINTER=$ROOT/target/release/sinter
 TMP=$(mktemp -d)
 trap 'rm -rf "$TMP"' EXIT
@@ -64,6 +71,10 @@ for r in $(seq "$REPS"); do
     echo "[$r/$REPS] running sinter dem press, $t thread(s) ..." >&2
     "$SINTER" dem press "$TMP/bench.toml" --threads $t --out "$TMP/ours$t" --json > "$TMP/ours${t}_$r.json"
   done
+  if [ $MPI2 = 1 ]; then
+    echo "[$r/$REPS] running sinter dem press on 2 MPI ranks x 1 thread ..." >&2
+    mpirun --allow-run-as-root --oversubscribe -np 2 "$SINTER" dem press "$TMP/bench.toml" --threads 1 --out "$TMP/oursmpi" --json > "$TMP/oursmpi_$r.json"
+  fi
 done
 # What two cores give this very workload now: two single-thread runs side by side. Their summed
 # rate over the single run's bounds what 2 threads can reach on this (shared) machine.
@@ -96,6 +107,12 @@ for t in (1, 2):
         s = json.load(open(os.path.join(tmp, "ours%d_%d.json" % (t, r))))
         rows.append((s["particle_steps_per_s"], s["final_punch_height_m"], s["axial_stress_pa"], s["wall_s"]))
     runs["sinter %d thread%s" % (t, "s" if t > 1 else "")] = rows
+if mpi2:
+    rows = []
+    for r in range(1, reps + 1):
+        s = json.load(open(os.path.join(tmp, "oursmpi_%d.json" % r)))
+        rows.append((s["particle_steps_per_s"], s["final_punch_height_m"], s["axial_stress_pa"], s["wall_s"]))
+    runs["sinter 2 ranks"] = rows
 rate = lambda k: med(x[0] for x in runs[k])
 def ratio(a, b, target):
     """median of the rates' ratio, and the median of the per-repetition ratios"""
@@ -108,6 +125,8 @@ for k, rows in runs.items():
     r, z, p, t = rows[-1]
     print("%-20s %16.4e %12.3f %18.4f %14.4f" % (k, rate(k), med(x[3] for x in rows), z * 1e6, p / 1e6))
 print("sinter 2 threads / 1 thread: " + ratio("sinter 2 threads", "sinter 1 thread", "1.7"))
+if mpi2:
+    print("sinter 2 ranks / 1 thread: " + ratio("sinter 2 ranks", "sinter 1 thread", "1.8"))
 pair = sum(json.load(open(os.path.join(tmp, "pair%s.json" % x)))["particle_steps_per_s"] for x in "AB")
 print("two 1-thread runs side by side / one alone (the last): %.3f (what the two cores gave this workload meanwhile)" % (pair / runs["sinter 1 thread"][-1][0]))
 if not skip:
@@ -115,6 +134,7 @@ if not skip:
     print("sinter 2 threads / LIGGGHTS 1 rank: " + ratio("sinter 2 threads", "LIGGGHTS 1 rank", None))
     if mpi2:
         print("sinter 2 threads / LIGGGHTS 2 ranks: " + ratio("sinter 2 threads", "LIGGGHTS 2 ranks", None))
+        print("sinter 2 ranks / LIGGGHTS 2 ranks: " + ratio("sinter 2 ranks", "LIGGGHTS 2 ranks", "1.5"))
     o1, l1 = runs["sinter 1 thread"][-1], runs["LIGGGHTS 1 rank"][-1]
     print("final punch height: sinter %.4f um vs LIGGGHTS %.4f um (%+.3f %%, target within 2 %%)" % (o1[1] * 1e6, l1[1] * 1e6, 100 * (o1[1] / l1[1] - 1)))
 PY

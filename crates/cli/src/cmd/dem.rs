@@ -249,9 +249,15 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
             ));
             // under `mpirun -np N` the steps are spread over the ranks (domain decomposition)
             let ranks = sinterscale_core::ranks::current();
+            // every rank measures the same whole world: rank 0 tells the progress
+            let mut say = |m: &str| {
+                if ranks.is_root() {
+                    ctx.progress(m)
+                }
+            };
             let s = pool.install(|| match &resume {
-                Some(ck) => press::resume_on(&setup, ck, ranks, &mut |m: &str| ctx.progress(m)),
-                None => press::run_on(&setup, ranks, &mut |m: &str| ctx.progress(m)),
+                Some(ck) => press::resume_on(&setup, ck, ranks, &mut say),
+                None => press::run_on(&setup, ranks, &mut say),
             })?;
             let text = format!(
                 "{}\n  particles {}, steps {} ({} settle + {} press), threads {}{}\n  wall {:.3} s, {:.4e} particle-steps/s\n  dt {:.3e} s = {:.3} Rayleigh time = {:.4} Hertz contact time, mass scale {}\n  settled bed top {:.5e} m, final punch height {:.5e} m\n  axial stress {:.5e} Pa, wall stress {:.5e} Pa (ratio {:.4}), bottom stress {:.5e} Pa\n  relative density {:.4} (inner cylinder {:.4}), coordination {:.3}, contacts {} (+{} with walls)\n  quasi-static: kinetic/elastic energy {:.3e}, unbalanced force ratio {:.3e}\n  outputs: {}\n",

@@ -12,7 +12,7 @@
 //!    of the last step, and said so in the forward message); the punch moves with the force of the last step;
 //!    at a rebuild, spheres and contact states migrate to their new owners and ghosts
 //!    ([`KeyedState`]: by ids, from the rank that owns the lower id) and each rank sorts and lists
-//!    its pairs; the pair and particle stages of the rank's world; the punch force summed over the
+//!    its pairs (but those of two ghosts); the pair and particle stages of the rank's world; the punch force summed over the
 //!    owned spheres and over the ranks (in rank order); the ghosts' positions, velocities, forces
 //!    and torques from their owners (forward communication);
 //! 3. at the end, every rank gathers every rank's owned spheres and the contact states and pair
@@ -128,6 +128,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         r.w.rebuild();
         r.rebuilds = 1;
         r.index(ranks);
+        r.drop_ghost_pairs();
         // the forces are the whole world's (copied with the spheres)
         r.w.set_flags(true, false);
         r.rebuild_due = ranks.any(r.drifts_far());
@@ -233,7 +234,9 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             })
             .collect();
         let sizes: Vec<usize> = self.recv.iter().map(|l| 2 + KINEMATIC_WORDS * l.len()).collect();
+        let t = Instant::now();
         let back = ranks.exchange_sized(out, &sizes);
+        self.w.times.exchange += t.elapsed();
         let (mut total, mut any) = (0.0, false);
         let p = &mut self.w.particles;
         for (list, m) in self.recv.iter().zip(&back) {
@@ -289,7 +292,9 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
                 m
             })
             .collect();
+        let t = Instant::now();
         let back = ranks.exchange(out);
+        self.w.times.exchange += t.elapsed();
         let mut records: Vec<&[f64]> = Vec::new();
         let mut states: Vec<KeyedState<L::State>> = Vec::new();
         let words = sphere_words::<L::State>();
@@ -304,6 +309,27 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         self.w.rebuild();
         self.rebuilds += 1;
         self.index(ranks);
+        self.drop_ghost_pairs();
+    }
+
+    /// Drops the pairs of two ghosts from the list: their forces are the owners' to compute (the
+    /// ghosts' forces come with the forward message), and their states the owners' to keep. The
+    /// owned spheres' sums keep their pairs in the same order.
+    fn drop_ghost_pairs(&mut self) {
+        let c = &self.w.contacts;
+        let keep: Vec<usize> = (0..c.len())
+            .filter(|&k| {
+                let [a, b] = c.pairs[k];
+                self.owned[a as usize] || self.owned[b as usize]
+            })
+            .collect();
+        if keep.len() == c.len() {
+            return;
+        }
+        let pairs: Vec<[u32; 2]> = keep.iter().map(|&k| c.pairs[k]).collect();
+        let carry: Vec<([u32; 2], L::State)> = keep.iter().filter(|&&k| !c.state[k].is_fresh()).map(|&k| (c.pairs[k], c.state[k])).collect();
+        let n = self.w.particles.len();
+        self.w.lost_states += self.w.contacts.install(n, pairs, &carry) as u64;
     }
 
     /// Every rank's owned spheres and kept pairs (with their last results) into `whole`, on every
@@ -368,6 +394,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         whole.times.neighbour += t.neighbour;
         whole.times.pairs += t.pairs;
         whole.times.particles += t.particles;
+        whole.times.exchange += t.exchange;
         // forces valid; the list is the gathered pairs', rebuilt before the next step
         whole.set_flags(true, true);
     }

@@ -54,6 +54,9 @@ pub struct StageTimes {
     pub neighbour: Duration,
     pub pairs: Duration,
     pub particles: Duration,
+    /// A decomposed run's exchanges between the ranks, waiting for the others included
+    /// ([`crate::engine::decomposed`]; part of `particles` and `neighbour`).
+    pub exchange: Duration,
 }
 
 impl StageTimes {
@@ -66,6 +69,7 @@ impl StageTimes {
             "punch_s": self.punch.as_secs_f64(),
             "neighbour_s": self.neighbour.as_secs_f64(),
             "pairs_s": self.pairs.as_secs_f64(),
+            "exchange_s": self.exchange.as_secs_f64(),
         })
     }
 }
