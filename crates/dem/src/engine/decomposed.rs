@@ -6,15 +6,16 @@
 //!
 //! 1. each rank takes its slab's spheres and their ghosts ([`Slabs::members`]) and the contact
 //!    states among them, and lists its pairs;
-//! 2. each step: the first half-kick and drift of every local sphere (a ghost's force is its
-//!    owner's, so a ghost moves as its owner moves it, bit for bit); the ranks agree whether any
-//!    sphere moved far enough for a rebuild (each rank foresaw it for its own spheres at the end
-//!    of the last step, and said so in the forward message); the punch moves with the force of the last step;
-//!    at a rebuild, spheres and contact states migrate to their new owners and ghosts
-//!    ([`KeyedState`]: by ids, from the rank that owns the lower id) and each rank sorts and lists
-//!    its pairs (but those of two ghosts); the pair and particle stages of the rank's world; the punch force summed over the
-//!    owned spheres and over the ranks (in rank order); the ghosts' positions, velocities, forces
-//!    and torques from their owners (forward communication);
+//! 2. each step, as `World::run` steps (the first half-kick and drift of every local sphere at
+//!    the start; a ghost's force is its owner's, so it moves as its owner moves it): the punch
+//!    moves with the force of the last step; at a rebuild, spheres and contact states migrate to
+//!    their new owners and ghosts ([`KeyedState`]: by ids, from the rank that owns the lower id)
+//!    and each rank sorts and lists its pairs (but those of two ghosts); the pair stage, and the
+//!    particle stage with the second half-kick and the next step's first half-kick and drift;
+//!    then one message to each neighbour (forward communication): the ghosts' new positions,
+//!    velocities and angular velocities, the rank's share of the punch force (summed over the
+//!    ranks in rank order), and whether one of its spheres drifted far enough for a rebuild
+//!    (only owners watch: a ghost's reference position is NaN);
 //! 3. at the end, every rank gathers every rank's owned spheres and the contact states and pair
 //!    results of the pairs each owns, into the whole world again (sorted by id).
 //!
@@ -67,8 +68,8 @@ pub fn run_spread<L: ContactLaw + Clone>(w: &mut World<L>, nsteps: u64, ranks: &
         w.compute_forces();
     }
     let mut rank = RankWorld::take(w, ranks);
-    for _ in 0..nsteps {
-        rank.step(ranks);
+    for s in 0..nsteps {
+        rank.step(ranks, s + 1 < nsteps);
     }
     let stats = SpreadStats {
         rebuilds: rank.rebuilds,
@@ -99,8 +100,11 @@ struct RankWorld<L: ContactLaw> {
     rebuild_due: bool,
 }
 
-/// Words of a sphere's kinematics in the forward communication.
-const KINEMATIC_WORDS: usize = 15;
+/// Words of a sphere's kinematics in the forward communication (position, velocity, angular
+/// velocity).
+const KINEMATIC_WORDS: usize = 9;
+/// Words of a sphere's kinematics and forces in its record.
+const MOTION_WORDS: usize = 15;
 
 impl<L: ContactLaw + Clone> RankWorld<L> {
     fn take(whole: &World<L>, ranks: &dyn Ranks) -> Self {
@@ -129,9 +133,14 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         r.rebuilds = 1;
         r.index(ranks);
         r.drop_ghost_pairs();
-        // the forces are the whole world's (copied with the spheres)
+        r.blind_ghosts();
+        // the forces are the whole world's (copied with the spheres): the first half-kick and
+        // drift, as `World::run` starts (a ghost moves as its owner moves it)
         r.w.set_flags(true, false);
-        r.rebuild_due = ranks.any(r.drifts_far());
+        let t = Instant::now();
+        r.w.first_kick_drift();
+        r.w.times.integrate += t.elapsed();
+        r.rebuild_due = ranks.any(r.w.flags().1);
         r
     }
 
@@ -165,14 +174,13 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         (self.send, self.recv) = (send, recv);
     }
 
-    fn step(&mut self, ranks: &dyn Ranks) {
-        let t0 = Instant::now();
-        self.w.first_kick_drift();
-        // whether any sphere moved far enough: every rank's owners said so in the last forward
-        // message (the drift of a sphere is the same arithmetic on every rank that holds it)
-        debug_assert!(self.rebuild_due || !self.w.flags().1, "a drift that no owner foresaw");
+    /// One step; `continue_step`: the particle stage also does the first half-kick and drift of
+    /// the next step (as inside `World::run`), else the step ends with the forces and
+    /// velocities at one time.
+    fn step(&mut self, ranks: &dyn Ranks, continue_step: bool) {
+        // whether any sphere drifted far enough: its owner found it and said so in the last
+        // forward message (the ghosts' reference positions are NaN, so only owners find any)
         let need = std::mem::take(&mut self.rebuild_due);
-        self.w.times.integrate += t0.elapsed();
         let t1 = Instant::now();
         self.w.advance_punch();
         self.w.times.punch += t1.elapsed();
@@ -187,10 +195,11 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         self.w.pair_stage();
         let t3 = Instant::now();
         self.w.times.pairs += t3 - t2;
-        self.w.particle_stage(false);
+        self.w.particle_stage(continue_step);
         // the punch's reaction: the owned spheres' share, then every rank's in rank order
         let mine: f64 = (0..self.owned.len()).filter(|&i| self.owned[i]).map(|i| self.w.wall_out[i].punch.z).sum();
-        let (total, far) = self.forward(ranks, mine, self.drifts_far());
+        let far = self.w.flags().1;
+        let (total, far) = self.forward(ranks, mine, far, continue_step);
         if let Some(p) = self.w.die.punch.as_mut() {
             p.force = -total;
         }
@@ -198,42 +207,31 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         self.w.times.particles += t3.elapsed();
     }
 
-    /// Whether the next step's drift takes an owned sphere beyond the list's trigger (the
-    /// arithmetic of the drift, so that it says what the drift will find).
-    fn drifts_far(&self) -> bool {
-        let p = &self.w.particles;
-        let (dt, half, skin2) = (self.w.params.dt, 0.5 * self.w.params.dt, self.w.skin_trigger2());
-        (0..p.len()).any(|i| {
-            if !self.owned[i] {
-                return false;
-            }
-            let v = p.vel[i] + half * p.inv_mass[i] * p.force[i];
-            let x = p.pos[i] + dt * v;
-            (x - self.w.ref_pos[i]).length_squared() > skin2
-        })
-    }
-
-    /// The ghosts' kinematics and forces from their owners; returns the sum over ranks of `x`
-    /// and whether `far` is true on any rank.
-    fn forward(&mut self, ranks: &dyn Ranks, x: f64, far: bool) -> (f64, bool) {
+    /// The ghosts' positions, velocities and angular velocities from their owners (after the
+    /// drift of the next step; not after the last step, whose ghosts are not used); returns the
+    /// sum over ranks of `x` and whether `far` is true on any rank.
+    fn forward(&mut self, ranks: &dyn Ranks, x: f64, far: bool, kinematics: bool) -> (f64, bool) {
+        let words = if kinematics { KINEMATIC_WORDS } else { 0 };
         let p = &self.w.particles;
         let out: Vec<Vec<f64>> = self
             .send
             .iter()
             .map(|list| {
-                let mut m = Vec::with_capacity(2 + KINEMATIC_WORDS * list.len());
+                let mut m = Vec::with_capacity(2 + words * list.len());
                 m.push(x);
                 m.push(f64::from(u8::from(far)));
-                for &i in list {
-                    let i = i as usize;
-                    for v in [p.pos[i], p.vel[i], p.omega[i], p.force[i], p.torque[i]] {
-                        m.extend_from_slice(&v.to_array());
+                if kinematics {
+                    for &i in list {
+                        let i = i as usize;
+                        for v in [p.pos[i], p.vel[i], p.omega[i]] {
+                            m.extend_from_slice(&v.to_array());
+                        }
                     }
                 }
                 m
             })
             .collect();
-        let sizes: Vec<usize> = self.recv.iter().map(|l| 2 + KINEMATIC_WORDS * l.len()).collect();
+        let sizes: Vec<usize> = self.recv.iter().map(|l| 2 + words * l.len()).collect();
         let t = Instant::now();
         let back = ranks.exchange_sized(out, &sizes);
         self.w.times.exchange += t.elapsed();
@@ -242,13 +240,24 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         for (list, m) in self.recv.iter().zip(&back) {
             total += m[0];
             any |= m[1] != 0.0;
-            for (k, &i) in list.iter().enumerate() {
-                let i = i as usize;
-                let v = |j: usize| DVec3::from_slice(&m[2 + KINEMATIC_WORDS * k + 3 * j..]);
-                (p.pos[i], p.vel[i], p.omega[i], p.force[i], p.torque[i]) = (v(0), v(1), v(2), v(3), v(4));
+            if kinematics {
+                for (k, &i) in list.iter().enumerate() {
+                    let i = i as usize;
+                    let v = |j: usize| DVec3::from_slice(&m[2 + words * k + 3 * j..]);
+                    (p.pos[i], p.vel[i], p.omega[i]) = (v(0), v(1), v(2));
+                }
             }
         }
         (total, any)
+    }
+
+    /// The ghosts never trigger a rebuild: their owners watch them.
+    fn blind_ghosts(&mut self) {
+        for (r, &o) in self.w.ref_pos.iter_mut().zip(&self.owned) {
+            if !o {
+                *r = DVec3::NAN;
+            }
+        }
     }
 
     /// The states of the pairs whose lower id this rank owns (the copies that are kept).
@@ -310,6 +319,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         self.rebuilds += 1;
         self.index(ranks);
         self.drop_ghost_pairs();
+        self.blind_ghosts();
     }
 
     /// Drops the pairs of two ghosts from the list: their forces are the owners' to compute (the
@@ -327,7 +337,8 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             return;
         }
         let pairs: Vec<[u32; 2]> = keep.iter().map(|&k| c.pairs[k]).collect();
-        let carry: Vec<([u32; 2], L::State)> = keep.iter().filter(|&&k| !c.state[k].is_fresh()).map(|&k| (c.pairs[k], c.state[k])).collect();
+        let carry: Vec<([u32; 2], L::State)> =
+            keep.iter().filter(|&&k| !c.state[k].is_fresh()).map(|&k| (c.pairs[k], c.state[k])).collect();
         let n = self.w.particles.len();
         self.w.lost_states += self.w.contacts.install(n, pairs, &carry) as u64;
     }
@@ -403,7 +414,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
 /// Words of a sphere's record: id, kinematics and forces, radius, masses and inertias, material,
 /// wall states, wall results.
 fn sphere_words<S: ContactState>() -> usize {
-    1 + KINEMATIC_WORDS + 5 + 1 + N_WALLS * S::WORDS + 11
+    1 + MOTION_WORDS + 5 + 1 + N_WALLS * S::WORDS + 11
 }
 
 fn pack_sphere<L: ContactLaw>(w: &World<L>, i: usize, m: &mut Vec<f64>) {
@@ -444,7 +455,7 @@ impl<L: ContactLaw> World<L> {
         let mut wall_out = Vec::with_capacity(records.len());
         for r in records {
             let v = |j: usize| DVec3::from_slice(&r[1 + 3 * j..]);
-            let s = &r[1 + KINEMATIC_WORDS..];
+            let s = &r[1 + MOTION_WORDS..];
             p.id.push(r[0] as u32);
             p.pos.push(v(0));
             p.vel.push(v(1));
