@@ -157,12 +157,13 @@ fn spheres_crossing_a_cut_keep_their_contact_history() {
 
 /// The LIGGGHTS cold-pressing benchmark (1,900 spheres, 40,000 settling and 60,000 servo steps to
 /// 30 MPa; examples/dem/bench-liggghts.toml) on 2 thread ranks through `press::run_on`, as
-/// `mpirun -np 2 sinter dem press` runs it: the final punch height and relative density within
-/// 1 % of one rank's, the coordination within 0.15, no contact state lost. The tolerance: the
-/// runs part at round-off (the pair sums run in another order) and the settling and pressing
-/// grow that, so the layouts give different members of the same ensemble. Measured: punch
-/// 29.325 µm on 1 rank, 29.276 on 2 and 29.125 on 3 (LIGGGHTS 29.229; ±0.35 % about the
-/// middle), ρ 0.5358, 0.5367 and 0.5395, coordination 4.29, 4.32 and 4.39.
+/// `mpirun -np 2 sinter dem press` runs it: within three seed-to-seed standard deviations of one
+/// rank's run, no contact state lost. The runs part at round-off (the pair sums run in another
+/// order) and the settling's chaos grows that, so a layout is another member of the ensemble. The
+/// scatter: 800 spheres of examples/mpi/press.toml over 5 seeds give σ 0.85 % in the punch height,
+/// 0.52 % in ρ and 0.06 in the coordination (tests/mpi_cli.rs of the command line); scaled by
+/// √(800/1900), 3σ is 1.6 %, 1.0 % and 0.12. Measured: punch 29.325 µm on 1 rank, 29.236 on 2,
+/// 29.080 on 3 (LIGGGHTS 29.229); ρ 0.5358, 0.5374, 0.5403; coordination 4.295, 4.319, 4.314.
 #[test]
 fn two_ranks_press_the_liggghts_benchmark_as_one_does() {
     use sinterscale_dem::process::press;
@@ -208,9 +209,9 @@ fn two_ranks_press_the_liggghts_benchmark_as_one_does() {
     assert_eq!((two.ranks, serial.ranks), (2, 1));
     assert_eq!(spread[1].final_punch_height_m, two.final_punch_height_m, "both ranks end with the same world");
     let rel = |a: f64, b: f64| ((a - b) / a).abs();
-    assert!(rel(serial.final_punch_height_m, two.final_punch_height_m) < 0.01);
-    assert!(rel(serial.relative_density, two.relative_density) < 0.01);
-    assert!((serial.coordination - two.coordination).abs() < 0.15);
+    assert!(rel(serial.final_punch_height_m, two.final_punch_height_m) < 0.016);
+    assert!(rel(serial.relative_density, two.relative_density) < 0.010);
+    assert!((serial.coordination - two.coordination).abs() < 0.12);
     assert_eq!(two.lost_contact_states, 0);
     // rank 0 wrote the outputs, as one rank does
     for f in ["press.csv", "checkpoint.bin", "summary.json"] {

@@ -31,7 +31,7 @@
 //! a granular assembly's chaos grows such differences over a long run (tests/decomposed.rs
 //! states the bounds of the pressing benchmark).
 
-use crate::engine::domain::{halo_width, KeyedState, Slabs};
+use crate::engine::domain::{KeyedState, Slabs};
 use crate::engine::walls::N_WALLS;
 use crate::engine::world::{WallOut, World};
 use crate::laws::{ContactLaw, ContactState, PairOut};
@@ -83,11 +83,22 @@ pub fn run_spread<L: ContactLaw + Clone>(w: &mut World<L>, nsteps: u64, ranks: &
     stats
 }
 
+/// Whether a sphere at `x` of radius `r` is rank `d`'s: its centre in d's slab, or within
+/// `reach + r` of it.
+fn member(slabs: &Slabs, reach: f64, d: usize, x: DVec3, r: f64) -> bool {
+    let c = x.to_array()[slabs.axis];
+    let lo = if d == 0 { f64::NEG_INFINITY } else { slabs.cuts[d - 1] };
+    let hi = slabs.cuts.get(d).copied().unwrap_or(f64::INFINITY);
+    c >= lo - (reach + r) && c < hi + (reach + r)
+}
+
 /// One rank's share: its world (owned spheres and ghosts), and who is whose.
 struct RankWorld<L: ContactLaw> {
     w: World<L>,
     slabs: Slabs,
-    halo: f64,
+    /// A sphere of radius r is a ghost of the slabs within `reach + r` of its centre: r_max + the
+    /// law's gap + the skin (every owned sphere it can be listed with until the next rebuild).
+    reach: f64,
     /// By local index: owned here (else a ghost).
     owned: Vec<bool>,
     /// `send[r]`: local indices of the owned spheres rank r holds as ghosts, by increasing id.
@@ -109,9 +120,10 @@ const MOTION_WORDS: usize = 15;
 impl<L: ContactLaw + Clone> RankWorld<L> {
     fn take(whole: &World<L>, ranks: &dyn Ranks) -> Self {
         let slabs = Slabs::even(&whole.particles.pos, ranks.size());
-        let halo = halo_width(whole);
-        let (mut take, ghosts) = slabs.members(ranks.rank(), &whole.particles.pos, halo);
-        take.extend(ghosts);
+        let reach = whole.particles.r_max() + whole.law.max_gap() + whole.params.skin;
+        let p = &whole.particles;
+        let me = ranks.rank();
+        let mut take: Vec<usize> = (0..p.len()).filter(|&i| member(&slabs, reach, me, p.pos[i], p.radius[i])).collect();
         // by id, as after a migration
         take.sort_unstable_by_key(|&i| whole.particles.id[i]);
         let mut w = whole.sub_world(&take, &whole.states_by_id());
@@ -121,7 +133,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         let mut r = RankWorld {
             w,
             slabs,
-            halo,
+            reach,
             owned: Vec::new(),
             send: Vec::new(),
             recv: Vec::new(),
@@ -144,12 +156,9 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         r
     }
 
-    /// Whether a centre at `x` is rank `d`'s: owned, or within the halo of its slab.
-    fn member(&self, d: usize, x: DVec3) -> bool {
-        let c = x.to_array()[self.slabs.axis];
-        let lo = if d == 0 { f64::NEG_INFINITY } else { self.slabs.cuts[d - 1] };
-        let hi = self.slabs.cuts.get(d).copied().unwrap_or(f64::INFINITY);
-        c >= lo - self.halo && c < hi + self.halo
+    /// Whether sphere i is rank `d`'s: owned, or a ghost there.
+    fn member(&self, d: usize, i: usize) -> bool {
+        member(&self.slabs, self.reach, d, self.w.particles.pos[i], self.w.particles.radius[i])
     }
 
     /// Owners and the forward lists, after a rebuild (positions as at the rebuild).
@@ -164,7 +173,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         for &i in &by_id {
             let x = p.pos[i as usize];
             if self.owned[i as usize] {
-                for d in (0..size).filter(|&d| d != me && self.member(d, x)) {
+                for d in (0..size).filter(|&d| d != me && self.member(d, i as usize)) {
                     send[d].push(i);
                 }
             } else {
@@ -282,12 +291,12 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             if self.slabs.owner(x) != me {
                 self.migrations += 1;
             }
-            for d in (0..size).filter(|&d| self.member(d, x)) {
+            for d in (0..size).filter(|&d| self.member(d, i)) {
                 pack_sphere(&self.w, i, &mut spheres[d]);
             }
         }
         for (k, a, b) in &states {
-            for d in (0..size).filter(|&d| self.member(d, p.pos[*a]) && self.member(d, p.pos[*b])) {
+            for d in (0..size).filter(|&d| self.member(d, *a) && self.member(d, *b)) {
                 pack_state(k, &mut keyed[d]);
             }
         }
