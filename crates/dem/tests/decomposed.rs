@@ -219,6 +219,22 @@ fn two_ranks_press_the_liggghts_benchmark_as_one_does() {
     }
 }
 
+/// A sphere whose motion goes non-finite (an unstable run) is kept by its owner, not lost at a
+/// migration: the gathered world has every sphere, and the non-finite one, for the process's
+/// check to refuse the run.
+#[test]
+fn a_non_finite_sphere_is_not_lost() {
+    let mut base = settled_evaluated();
+    let i = by_id(&base, 7);
+    base.particles.pos[i] = glam::DVec3::NAN;
+    // the settling column rebuilds every ~70 steps: migrations happen
+    let (worlds, stats) = spread(&base, 2, 1, 500);
+    assert!(stats[0].rebuilds >= 3, "{stats:?}");
+    let w = &worlds[0];
+    assert_eq!(w.particles.len(), 300);
+    assert!(w.particles.pos.iter().any(|x| !x.is_finite()));
+}
+
 /// One rank is the serial engine, bit for bit.
 #[test]
 fn one_rank_is_the_serial_engine() {

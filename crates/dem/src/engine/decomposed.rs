@@ -83,9 +83,13 @@ pub fn run_spread<L: ContactLaw + Clone>(w: &mut World<L>, nsteps: u64, ranks: &
     stats
 }
 
-/// Whether a sphere at `x` of radius `r` is rank `d`'s: its centre in d's slab, or within
-/// `reach + r` of it.
+/// Whether a sphere at `x` of radius `r` is rank `d`'s: its owner (every sphere has one, a
+/// sphere gone non-finite too, so that nothing is lost and the process's check finds it), or
+/// within `reach + r` of d's slab.
 fn member(slabs: &Slabs, reach: f64, d: usize, x: DVec3, r: f64) -> bool {
+    if slabs.owner(x) == d {
+        return true;
+    }
     let c = x.to_array()[slabs.axis];
     let lo = if d == 0 { f64::NEG_INFINITY } else { slabs.cuts[d - 1] };
     let hi = slabs.cuts.get(d).copied().unwrap_or(f64::INFINITY);
@@ -107,7 +111,8 @@ struct RankWorld<L: ContactLaw> {
     recv: Vec<Vec<u32>>,
     rebuilds: u64,
     migrations: u64,
-    /// The next step's drift triggers a rebuild (as every rank's owners foresaw it).
+    /// A rebuild is due at the next step: an owner's sphere drifted beyond the list's trigger (any
+    /// rank's, from the last forward message).
     rebuild_due: bool,
 }
 
