@@ -23,6 +23,7 @@ use sinterscale_core::densification::Curve;
 use sinterscale_core::io::atomic_write;
 use sinterscale_core::material::{MaterialCard, Quantity, SourceKind};
 use sinterscale_core::plot::{Figure, Series, Style};
+use sinterscale_core::ranks::Single;
 use sinterscale_core::units::Dimension;
 use sinterscale_dem::process::calibrate::{calibrate_d0b, Specimen, SpecimenSpread};
 use sinterscale_dem::process::hot_press;
@@ -111,7 +112,9 @@ impl Stage for Calibration {
         let fit = case.calibration_fit();
         let (result, sims) = pool
             .install(|| {
-                calibrate_d0b(&setup, &specimens, &curve, start.d0_m2_s.clamp(lo, hi), (lo, hi), tol, fit, dir, &mut |m: &str| say(m))
+                calibrate_d0b(&setup, &specimens, &curve, start.d0_m2_s.clamp(lo, hi), (lo, hi), tol, fit, dir, &Single, &mut |m: &str| {
+                    say(m)
+                })
             })
             .map_err(anyhow::Error::msg)?;
         // the fitted specimen's curve at its own optimum (the others ran there too)

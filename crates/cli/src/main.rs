@@ -80,7 +80,12 @@ fn memory_limit(s: &str) -> Result<u64, String> {
 /// Whether a command spreads its runs over MPI ranks ([`sinterscale_core::ranks`]); the others
 /// are refused under `mpirun -np N` with N > 1, rather than run N times over the same files.
 fn spreads(c: &Command) -> bool {
-    matches!(c, Command::Moduli(_) | Command::Md(cmd::md::Cmd::Diffusion { .. }) | Command::Dem(cmd::dem::Cmd::Press { .. }))
+    matches!(
+        c,
+        Command::Moduli(_)
+            | Command::Md(cmd::md::Cmd::Diffusion { .. })
+            | Command::Dem(cmd::dem::Cmd::Press { .. } | cmd::dem::Cmd::Calibrate { .. })
+    )
 }
 
 fn main() {
@@ -114,7 +119,7 @@ fn run(cli: Cli) -> i32 {
     if ranks.size() > 1 && !spreads(&cli.command) {
         if ranks.is_root() {
             ctx.fail(&anyhow::anyhow!(
-                "this command runs on one process; under MPI ({} ranks) only `sinter md diffusion` and `sinter moduli` spread their runs over the ranks, and `sinter dem press` its steps (docs/mpi.md)",
+                "this command runs on one process; under MPI ({} ranks) only `sinter md diffusion`, `sinter moduli` and `sinter dem calibrate` spread their runs over the ranks, and `sinter dem press` its steps (docs/mpi.md)",
                 ranks.size()
             ));
         }

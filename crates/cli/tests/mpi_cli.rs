@@ -177,7 +177,54 @@ fn a_failed_run_fails_every_rank_and_other_commands_are_refused() {
     assert!(!b.path().join("out/moduli.json").exists());
     let (ok, out, err) = mpirun(2, &["material", "show", "NiAl"], b.path());
     assert!(!ok, "{out}");
-    assert!(err.contains("only `sinter md diffusion` and `sinter moduli` spread their runs"), "{err}");
+    assert!(err.contains("only `sinter md diffusion`, `sinter moduli` and `sinter dem calibrate` spread their runs"), "{err}");
+}
+
+/// A calibration on 2 ranks is the serial one bit for bit: its two specimens pressed one by each
+/// rank and handed to the other (the checkpoint format through MPI), and its independent runs
+/// (the first two points of the bracket and of the golden section, the last four runs) spread.
+/// The quick specimen (300 spheres) against the synthetic NiAl curve, a wide tolerance so that it
+/// stays short (12 DEM runs).
+#[test]
+fn two_ranks_calibrate_as_one_does() {
+    let (a, b) = twins(&[]);
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let cfg = root.join("examples/dem/sinter-quick.toml").display().to_string();
+    let curve = root.join("examples/data/nial-synthetic-curve.csv").display().to_string();
+    let args = [
+        "dem",
+        "calibrate",
+        &cfg,
+        "--measured",
+        &curve,
+        "--specimens",
+        "2",
+        "--tol",
+        "1.0",
+        "--d0-start",
+        "9e-5",
+        "--threads",
+        "1",
+        "--out",
+        "out",
+        "--json",
+    ];
+    let (ok, sa, err) = common::sinter(&args, a.path());
+    assert!(ok, "one rank: {err}");
+    let (ok, sb, err) = mpirun(2, &args, b.path());
+    assert!(ok, "2 ranks: {err}");
+    assert!(err.contains("rank 1/2: calibration: run 2,") && err.contains("rank 1/2: calibration: specimen 3024"), "{err}");
+    let json = |s: &str| -> serde_json::Value { serde_json::from_str(s).unwrap_or_else(|e| panic!("not one JSON summary ({e}): {s}")) };
+    let (mut one, mut two) = (json(&sa), json(&sb));
+    for v in [&mut one, &mut two] {
+        let o = v.as_object_mut().unwrap();
+        for k in ["wall_s", "plot", "out_dir", "measured"] {
+            o.remove(k);
+        }
+    }
+    assert_eq!(one, two);
+    assert!(one["history_ln_d0_ssr"].as_array().unwrap().len() >= 6, "{one}");
+    same_files(&a.path().join("out"), &b.path().join("out"), &["run-01/sinter.csv", "specimen-3024/sinter.csv"]);
 }
 
 /// The summary of a `sinter dem press --json` run.

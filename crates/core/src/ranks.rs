@@ -48,6 +48,28 @@ pub trait Ranks: Send + Sync {
         self.sum(f64::from(u8::from(b))) > 0.0
     }
 
+    /// Collective: every rank's `mine`, in rank order, on every rank (an all-gather of bytes, such
+    /// as a serialised world). The bytes travel four to a word, as exact integers, so nothing in
+    /// the transport can alter them.
+    fn gather_bytes(&self, mine: &[u8]) -> Vec<Vec<u8>> {
+        let mut words = Vec::with_capacity(1 + mine.len().div_ceil(4));
+        words.push(mine.len() as f64);
+        words.extend(mine.chunks(4).map(|c| {
+            let mut b = [0u8; 4];
+            b[..c.len()].copy_from_slice(c);
+            f64::from(u32::from_le_bytes(b))
+        }));
+        self.exchange(vec![words; self.size()])
+            .into_iter()
+            .map(|w| {
+                let n = w.first().map_or(0, |&n| n as usize);
+                let mut b: Vec<u8> = w.iter().skip(1).flat_map(|&x| (x as u32).to_le_bytes()).collect();
+                b.truncate(n);
+                b
+            })
+            .collect()
+    }
+
     /// Whether run `k` of a sweep is this rank's (round robin).
     fn owns(&self, k: usize) -> bool {
         k % self.size().max(1) == self.rank()
@@ -233,6 +255,21 @@ mod tests {
             assert!(any);
             assert_eq!(failed, vec![1]);
         }
+    }
+
+    #[test]
+    fn bytes_gathered_arrive_unaltered() {
+        let team = Local::team(3);
+        // lengths that are not multiples of 4, bytes that as f64 bits would be NaNs, and nothing
+        let mine = |r: usize| -> Vec<u8> { (0..[7usize, 0, 13][r]).map(|k| (255 - k * 17 - r) as u8).collect() };
+        let got: Vec<Vec<Vec<u8>>> = std::thread::scope(|s| {
+            let hs: Vec<_> = team.iter().map(|r| s.spawn(move || r.gather_bytes(&mine(r.rank())))).collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        for g in got {
+            assert_eq!(g, (0..3).map(mine).collect::<Vec<_>>());
+        }
+        assert_eq!(Single.gather_bytes(&[1, 2, 3]), vec![vec![1, 2, 3]]);
     }
 
     #[test]

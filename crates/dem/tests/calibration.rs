@@ -37,9 +37,19 @@ fn a_curve_from_another_packing_is_recovered_within_the_interval() {
     let first = sinter::press_stage(&s, &mut |_| {}).unwrap();
     let mut specimens = vec![Specimen { seed: seeds[0], pressed: first }];
     specimens.extend(calibrate::press_specimens(&die, &config, &seeds[1..], d.path(), &mut |_| {}).unwrap());
-    let (c, _) =
-        calibrate::calibrate_d0b(&s, &specimens, &measured, 1.24e-5, (1e-6, 1e-3), 0.05, CurveFit::Densification, d.path(), &mut |_| {})
-            .unwrap();
+    let (c, _) = calibrate::calibrate_d0b(
+        &s,
+        &specimens,
+        &measured,
+        1.24e-5,
+        (1e-6, 1e-3),
+        0.05,
+        CurveFit::Densification,
+        d.path(),
+        &sinterscale_core::ranks::Single,
+        &mut |_| {},
+    )
+    .unwrap();
     let sp = c.specimens.as_ref().unwrap();
     println!(
         "D0b {:.4e} in [{:.4e}, {:.4e}] (upper/lower {:.3}); per specimen {:?}, sd {:.3}, residual se {:.3}, {} runs",

@@ -99,7 +99,9 @@ pub enum Cmd {
     /// hot-press log `time_s,temperature_k,punch_displacement_m,force_n` converted with
     /// --die-diameter, --powder-mass, the card's theoretical density and --final-height (the
     /// specimen height at the last log row). Lines starting with # are comments. Writes
-    /// OUT/calibration.json and OUT/calibration.{png,svg} (measured vs simulated).
+    /// OUT/calibration.json and OUT/calibration.{png,svg} (measured vs simulated). Built with
+    /// the `mpi` feature, `mpirun -np N` spreads the specimens' pressings and the runs that do not
+    /// wait on each other over the ranks, with the serial result bit for bit (docs/mpi.md).
     ///
     /// Example: sinter dem calibrate examples/dem/sinter-paper-30mpa.toml --measured examples/data/nial-synthetic-curve.csv --json
     Calibrate {
@@ -374,16 +376,41 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
             let t0 = std::time::Instant::now();
             let base_seed = die_cfg.particles.seed;
             let seeds: Vec<u64> = (0..specimens as u64).map(|k| base_seed.wrapping_add(1000 * k)).collect();
-            let pressed = pool.install(|| hot_press::press_stage(&setup, &mut |m: &str| ctx.progress(m)))?;
-            let mut all = vec![calibrate::Specimen { seed: base_seed, pressed }];
-            all.extend(pool.install(|| calibrate::press_specimens(&die_cfg, &config, &seeds[1..], &out, &mut |m: &str| ctx.progress(m)))?);
-            let (result, sims) = pool
+            // under `mpirun -np N` the specimens' pressings and the runs that do not wait on each
+            // other are spread over the ranks (the result is the serial one); rank 0 writes
+            let ranks = sinterscale_core::ranks::current();
+            let all = pool
                 .install(|| {
-                    calibrate::calibrate_d0b(&setup, &all, &curve, d0_start, (d0_min, d0_max), tol, fit.into(), &out, &mut |m: &str| {
-                        ctx.progress(m)
+                    calibrate::press_spread(specimens, ranks, &setup.law, |j| {
+                        let specimen = if j == 0 {
+                            hot_press::press_stage(&setup, &mut |m: &str| ctx.progress(m))
+                                .map(|pressed| calibrate::Specimen { seed: base_seed, pressed })
+                        } else {
+                            calibrate::press_specimen(&die_cfg, &config, seeds[j], &out, &mut |m: &str| ctx.progress(m))
+                        };
+                        specimen.map_err(|e| e.to_string())
                     })
                 })
+                .map_err(|m| anyhow::anyhow!("{}: pressing the calibration's specimens: {m}", config.display()))?;
+            let (result, sims) = pool
+                .install(|| {
+                    calibrate::calibrate_d0b(
+                        &setup,
+                        &all,
+                        &curve,
+                        d0_start,
+                        (d0_min, d0_max),
+                        tol,
+                        fit.into(),
+                        &out,
+                        ranks,
+                        &mut |m: &str| ctx.progress(m),
+                    )
+                })
                 .map_err(|m| anyhow::anyhow!("{}: calibration failed: {m}", measured.display()))?;
+            if !ranks.is_root() {
+                return Ok(());
+            }
             // the fitted specimen's curve at the optimum of its own fit (the last run of it)
             let x_first = result.specimens.as_ref().map_or(result.d0_m2_s, |s| s.ln_d0_first_specimen.exp());
             let sim = sims.iter().rev().find(|l| l.0 == x_first).map(|l| l.1.clone()).unwrap_or_default();

@@ -20,11 +20,13 @@
 //! D0b = 3.1e-5, each in turn the "measured" one): densification fits hold the truth in 15 of 16
 //! intervals with upper/lower 1.46 (median), density fits in 16 of 16 with 2.25.
 
+use crate::laws::SinteringLaw;
 use crate::process::hot_press::{sinter_stage, Pressed, SinterSetup};
 use serde::{Deserialize, Serialize};
 use sinterscale_core::io::{fmt_num, Table};
+use sinterscale_core::ranks::{meet, Ranks};
 use sinterscale_core::InputError;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The smallest tolerance on ln D0b: the golden-section search cannot resolve ln D0b finer than
 /// a few ulps (~1e-15 at |ln D0b| ~ 10), so a smaller tolerance would never end.
@@ -231,39 +233,66 @@ pub fn calibrate_d0(
     d0_start: f64,
     bracket: (f64, f64),
     tol_ln: f64,
-    simulate: impl FnMut(f64) -> Result<Vec<Curve>, String>,
+    mut simulate: impl FnMut(f64) -> Result<Vec<Curve>, String>,
 ) -> Result<Calibration, String> {
-    calibrate_d0_with(measured, d0_start, bracket, tol_ln, CurveFit::Density, simulate).map(|r| r.0)
+    calibrate_d0_with(measured, d0_start, bracket, tol_ln, CurveFit::Density, |d0s: &[f64]| d0s.iter().map(|&d| simulate(d)).collect())
+        .map(|r| r.0)
 }
 
-/// [`calibrate_d0`] fitting `fit`; also returns the residuals' sensitivity to ln D0b at the
-/// optimum, dr/d ln D0b (central differences over ±0.05).
-pub fn calibrate_d0_with(
+/// The step in ln D0b of the central differences that give the curve's sensitivity at the
+/// optimum.
+pub const SENSITIVITY_STEP_LN: f64 = 0.05;
+
+/// DEM runs at several D0b, independent of each other: for each D0b, the simulated curves in the
+/// order of the measured ones.
+type Batch<'a> = dyn FnMut(&[f64]) -> Result<Vec<Vec<Curve>>, String> + 'a;
+
+/// Where a search ended: the optimum, every evaluated (ln D0b, SSR), the final bracket width and
+/// the number of fitted points.
+struct Search {
+    x: f64,
+    history: Vec<(f64, f64)>,
+    width: f64,
+    points: usize,
+}
+
+/// The bracket and golden-section search of [`calibrate_d0_with`]. `batch(d0s)` runs the DEM at
+/// every D0b of `d0s` (one simulated curve per measured curve each); the runs of a batch are
+/// independent of each other (the first two points of the bracket, the first two of the golden
+/// section), so a caller may spread them over ranks. The evaluated points, their order and the
+/// result do not depend on how a batch is run.
+fn search(
     measured: &[Curve],
     d0_start: f64,
     (lo, hi): (f64, f64),
     tol_ln: f64,
     fit: CurveFit,
-    mut simulate: impl FnMut(f64) -> Result<Vec<Curve>, String>,
-) -> Result<(Calibration, Vec<f64>), String> {
+    batch: &mut Batch,
+) -> Result<Search, String> {
     check_settings(measured, d0_start, (lo, hi), tol_ln)?;
     let n: usize = measured.iter().map(|c| c.time_s.len()).sum::<usize>() - if fit == CurveFit::Densification { measured.len() } else { 0 };
     if n < 1 {
         return Err("the measured curves hold no point beyond their first: nothing to fit".into());
     }
     let mut history = Vec::new();
-    let mut eval = |x: f64, history: &mut Vec<(f64, f64)>| -> Result<f64, String> {
-        let s: f64 = residuals(measured, &simulate(x.exp())?, fit).iter().map(|r| r * r).sum();
-        history.push((x, s));
-        Ok(s)
+    let mut eval = |xs: &[f64], history: &mut Vec<(f64, f64)>| -> Result<Vec<f64>, String> {
+        let sims = batch(&xs.iter().map(|x| x.exp()).collect::<Vec<_>>())?;
+        Ok(xs
+            .iter()
+            .zip(&sims)
+            .map(|(&x, sim)| {
+                let s: f64 = residuals(measured, sim, fit).iter().map(|r| r * r).sum();
+                history.push((x, s));
+                s
+            })
+            .collect())
     };
     // Bracket the minimum by walking downhill from the start in steps of ln 3, within [lo, hi].
     let (xlo, xhi) = (lo.ln(), hi.ln());
     let step = 3f64.ln();
     let x0 = d0_start.ln();
-    let f0 = eval(x0, &mut history)?;
     let xu = (x0 + step).min(xhi);
-    let fu = eval(xu, &mut history)?;
+    let [f0, fu] = eval(&[x0, xu], &mut history)?[..] else { unreachable!("two points, two results") };
     // Downhill walk: (prev, cur) with f(cur) ≤ f(prev); stop when the next point goes uphill.
     let (dir, mut prev, mut cur, mut fcur) = if fu < f0 { (1.0, x0, xu, fu) } else { (-1.0, xu, x0, f0) };
     let (mut a, mut b) = loop {
@@ -271,7 +300,7 @@ pub fn calibrate_d0_with(
         if next == cur {
             break (prev.min(cur), prev.max(cur));
         }
-        let fnext = eval(next, &mut history)?;
+        let fnext = eval(&[next], &mut history)?[0];
         if fnext >= fcur {
             break (prev.min(next), prev.max(next));
         }
@@ -281,7 +310,7 @@ pub fn calibrate_d0_with(
     let g = 0.5 * (5f64.sqrt() - 1.0);
     let mut c = b - g * (b - a);
     let mut d = a + g * (b - a);
-    let (mut fc, mut fd) = (eval(c, &mut history)?, eval(d, &mut history)?);
+    let [mut fc, mut fd] = eval(&[c, d], &mut history)?[..] else { unreachable!("two points, two results") };
     // (b − a shrinks by g per step; 200 steps would shrink it by 1e-42, beyond any tol ≥ MIN_TOL_LN)
     let mut steps = 0;
     while b - a > tol_ln && steps < 200 {
@@ -291,21 +320,32 @@ pub fn calibrate_d0_with(
             d = c;
             fd = fc;
             c = b - g * (b - a);
-            fc = eval(c, &mut history)?;
+            fc = eval(&[c], &mut history)?[0];
         } else {
             a = c;
             c = d;
             fc = fd;
             d = a + g * (b - a);
-            fd = eval(d, &mut history)?;
+            fd = eval(&[d], &mut history)?[0];
         }
     }
-    let x = if fc < fd { c } else { d };
-    // Sensitivity of the curve to ln D0 at the optimum, by central differences.
-    let h = 0.05;
-    let rp = residuals(measured, &simulate((x + h).exp())?, fit);
-    let rm = residuals(measured, &simulate((x - h).exp())?, fit);
-    let r0 = residuals(measured, &simulate(x.exp())?, fit);
+    Ok(Search { x: if fc < fd { c } else { d }, history, width: b - a, points: n })
+}
+
+/// The D0b of the last runs of a calibration: at the optimum x ± h (the sensitivity) and at x.
+fn sensitivity_trials(x: f64) -> [f64; 3] {
+    let h = SENSITIVITY_STEP_LN;
+    [(x + h).exp(), (x - h).exp(), x.exp()]
+}
+
+/// The calibration at a search's optimum from the simulated curves at [`sensitivity_trials`];
+/// also returns dr/d ln D0b there.
+fn conclude(measured: &[Curve], fit: CurveFit, sr: Search, [plus, minus, at]: [&[Curve]; 3]) -> (Calibration, Vec<f64>) {
+    let (x, n, h) = (sr.x, sr.points, SENSITIVITY_STEP_LN);
+    let mut history = sr.history;
+    let rp = residuals(measured, plus, fit);
+    let rm = residuals(measured, minus, fit);
+    let r0 = residuals(measured, at, fit);
     let ssr0: f64 = r0.iter().map(|r| r * r).sum();
     history.push((x, ssr0));
     let jac: Vec<f64> = rp.iter().zip(&rm).map(|(p, m)| (p - m) / (2.0 * h)).collect();
@@ -313,7 +353,7 @@ pub fn calibrate_d0_with(
     let s2 = ssr0 / (n as f64 - 1.0).max(1.0);
     let se = if jtj > 0.0 { (s2 / jtj).sqrt() } else { f64::INFINITY };
     let runs = history.len() + 2;
-    Ok((
+    (
         Calibration {
             d0_m2_s: x.exp(),
             d0_ci95_m2_s: ((x - 1.96 * se).exp(), (x + 1.96 * se).exp()),
@@ -325,11 +365,29 @@ pub fn calibrate_d0_with(
             runs,
             history,
             fit,
-            tolerance_ln: b - a,
+            tolerance_ln: sr.width,
             specimens: None,
         },
         jac,
-    ))
+    )
+}
+
+/// [`calibrate_d0`] fitting `fit`; also returns the residuals' sensitivity to ln D0b at the
+/// optimum, dr/d ln D0b (central differences over ±[`SENSITIVITY_STEP_LN`]). `simulate(d0s)`
+/// runs the DEM at each D0b of `d0s` and returns, for each, the simulated curves in the order of
+/// the measured ones; the runs of one call are independent of each other.
+pub fn calibrate_d0_with(
+    measured: &[Curve],
+    d0_start: f64,
+    bracket: (f64, f64),
+    tol_ln: f64,
+    fit: CurveFit,
+    mut simulate: impl FnMut(&[f64]) -> Result<Vec<Vec<Curve>>, String>,
+) -> Result<(Calibration, Vec<f64>), String> {
+    let sr = search(measured, d0_start, bracket, tol_ln, fit, &mut simulate)?;
+    let last = simulate(&sensitivity_trials(sr.x))?;
+    let [p, m, a] = &last[..] else { return Err("the sensitivity runs returned another number of curves".into()) };
+    Ok(conclude(measured, fit, sr, [p, m, a]))
 }
 
 /// The specimen spread (module docs): `first` is the fitted specimen's residual vector at the
@@ -369,8 +427,24 @@ pub struct Specimen {
     pub pressed: Pressed,
 }
 
-/// Presses one specimen per seed from a die config (the packing seed replaced), into
-/// `out/press-SEED`.
+/// Presses the specimen of packing seed `seed` from a die config (the packing seed replaced),
+/// into `out/press-SEED`.
+pub fn press_specimen(
+    cfg: &crate::process::config::DieConfig,
+    path: &Path,
+    seed: u64,
+    out: &Path,
+    progress: &mut dyn FnMut(&str),
+) -> Result<Specimen, InputError> {
+    let mut c = cfg.clone();
+    c.particles.seed = seed;
+    let mut s = crate::process::hot_press::setup(c, path)?;
+    s.press.out_dir = out.join(format!("press-{seed}"));
+    progress(&format!("calibration: pressing the specimen with packing seed {seed}"));
+    Ok(Specimen { seed, pressed: crate::process::hot_press::press_stage(&s, &mut |_m: &str| {})? })
+}
+
+/// Presses one specimen per seed ([`press_specimen`]).
 pub fn press_specimens(
     cfg: &crate::process::config::DieConfig,
     path: &Path,
@@ -378,16 +452,57 @@ pub fn press_specimens(
     out: &Path,
     progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<Specimen>, InputError> {
-    let mut v = Vec::with_capacity(seeds.len());
-    for &seed in seeds {
-        let mut c = cfg.clone();
-        c.particles.seed = seed;
-        let mut s = crate::process::hot_press::setup(c, path)?;
-        s.press.out_dir = out.join(format!("press-{seed}"));
-        progress(&format!("calibration: pressing the specimen with packing seed {seed}"));
-        v.push(Specimen { seed, pressed: crate::process::hot_press::press_stage(&s, &mut |_m: &str| {})? });
+    seeds.iter().map(|&seed| press_specimen(cfg, path, seed, out, progress)).collect()
+}
+
+/// `k` specimens pressed over `ranks`: specimen j by rank j mod N (`press(j)`), then every rank
+/// gets all of them, in order, through the checkpoint format (bit for bit, so a specimen is the
+/// same whichever rank pressed it). One rank presses them all in turn. `law` is the law the
+/// received worlds are read with (the calibration runs replace it with their own).
+pub fn press_spread(
+    k: usize,
+    ranks: &dyn Ranks,
+    law: &SinteringLaw,
+    mut press: impl FnMut(usize) -> Result<Specimen, String>,
+) -> Result<Vec<Specimen>, String> {
+    if ranks.size() <= 1 {
+        return (0..k).map(press).collect();
     }
-    Ok(v)
+    let mine: Result<Vec<u8>, String> = (|| {
+        let mut bytes = Vec::new();
+        for j in (0..k).filter(|&j| ranks.owns(j)) {
+            let sp = press(j)?;
+            let p = &sp.pressed;
+            let extra =
+                serde_json::json!({"specimen": j, "seed": sp.seed, "green": p.green, "stage_wall": p.stage_wall, "press_csv": p.press_csv});
+            let b = crate::engine::checkpoint::to_bytes(&p.world, &extra);
+            bytes.extend_from_slice(&(b.len() as u64).to_le_bytes());
+            bytes.extend_from_slice(&b);
+        }
+        Ok(bytes)
+    })();
+    meet(ranks, "the calibration's cold pressings", mine.as_ref().map(|_| ()).map_err(Clone::clone), |m| m)?;
+    let mut got: Vec<Option<Specimen>> = (0..k).map(|_| None).collect();
+    for m in ranks.gather_bytes(&mine?) {
+        let mut rest = &m[..];
+        while rest.len() >= 8 {
+            let (len, tail) = rest.split_at(8);
+            let len = u64::from_le_bytes(len.try_into().expect("8 bytes")) as usize;
+            let (b, tail) = tail.split_at(len.min(tail.len()));
+            rest = tail;
+            let (world, extra) = crate::engine::checkpoint::from_bytes(b, law.clone())?;
+            let de = |key: &str| extra.get(key).cloned().ok_or_else(|| format!("a pressed specimen arrived without its {key}"));
+            let j = de("specimen")?.as_u64().ok_or("a pressed specimen's index is not an integer")? as usize;
+            let seed = de("seed")?.as_u64().ok_or("a pressed specimen's seed is not an integer")?;
+            let green = serde_json::from_value(de("green")?).map_err(|e| e.to_string())?;
+            let stage_wall = serde_json::from_value(de("stage_wall")?).map_err(|e| e.to_string())?;
+            let press_csv = serde_json::from_value(de("press_csv")?).map_err(|e| e.to_string())?;
+            if let Some(slot) = got.get_mut(j) {
+                *slot = Some(Specimen { seed, pressed: Pressed { world, green, stage_wall, press_csv } });
+            }
+        }
+    }
+    got.into_iter().enumerate().map(|(j, s)| s.ok_or_else(|| format!("specimen {j} was not pressed by any rank"))).collect()
 }
 
 /// Calibration of D0b with the DEM in the loop (module docs): ln D0b fitted on the first
@@ -395,6 +510,13 @@ pub fn press_specimens(
 /// specimens run at the optimum (`out/specimen-SEED`) for the ensemble estimate and the specimen
 /// spread in the interval. Returns the fit and every simulated curve with its D0b, in evaluation
 /// order (the other specimens' curves at the optimum last). The caller picks the thread pool.
+///
+/// Over several `ranks` (every rank calls it with the same arguments and specimens), the runs
+/// that do not wait on each other are spread: the search's first two points of the bracket and
+/// of the golden section, and the last batch (the sensitivity runs at the optimum ± h, the
+/// optimum itself and the other specimens there). Run j of a batch is rank j mod N's; its curve
+/// goes to every rank. Every run is deterministic and made by one rank whatever N, so the result
+/// is the serial one bit for bit.
 #[allow(clippy::too_many_arguments)]
 pub fn calibrate_d0b(
     s: &SinterSetup,
@@ -405,39 +527,94 @@ pub fn calibrate_d0b(
     tol_ln: f64,
     fit: CurveFit,
     out: &Path,
+    ranks: &dyn Ranks,
     progress: &mut dyn FnMut(&str),
 ) -> Result<(Calibration, Vec<(f64, Curve)>), String> {
-    let Some(first) = specimens.first() else { return Err("a calibration needs at least one specimen".into()) };
-    let mut sims: Vec<(f64, Curve)> = Vec::new();
-    let mut run = |d0: f64, pressed: &Pressed, dir: PathBuf, label: &str, sims: &mut Vec<(f64, Curve)>| -> Result<Curve, String> {
+    let seeds: Vec<u64> = specimens.iter().map(|sp| sp.seed).collect();
+    calibrate_specimens(&seeds, measured, d0_start, bracket, tol_ln, fit, ranks, &mut |d0, j, k| {
+        let sp = &specimens[j];
+        let (dir, label) = if j == 0 {
+            (out.join(format!("run-{k:02}")), format!("run {}", k + 1))
+        } else {
+            (out.join(format!("specimen-{}", sp.seed)), format!("specimen {}", sp.seed))
+        };
         let mut r = s.clone();
         r.law.params.material.gb_diffusion.d0_m2_s = d0;
         r.press.out_dir = dir;
-        let sum = sinter_stage(&r, pressed.duplicate(r.law.clone()), &mut |_m: &str| {}).map_err(|e| e.to_string())?;
+        let sum = sinter_stage(&r, sp.pressed.duplicate(r.law.clone()), &mut |_m: &str| {}).map_err(|e| e.to_string())?;
         progress(&format!("calibration: {label}, D0b = {d0:.4e} m²/s, final ρ {:.4}", sum.relative_density_final));
-        sims.push((d0, sum.curve.clone()));
         Ok(sum.curve)
+    })
+}
+
+/// [`calibrate_d0b`] with the DEM as `run(d0, j, k)`: the curve of specimen j (packing seed
+/// `seeds[j]`) at D0b `d0`, the calibration's k-th run (k numbers the runs in the serial order).
+#[allow(clippy::too_many_arguments)]
+pub fn calibrate_specimens(
+    seeds: &[u64],
+    measured: &Curve,
+    d0_start: f64,
+    bracket: (f64, f64),
+    tol_ln: f64,
+    fit: CurveFit,
+    ranks: &dyn Ranks,
+    run: &mut dyn FnMut(f64, usize, usize) -> Result<Curve, String>,
+) -> Result<(Calibration, Vec<(f64, Curve)>), String> {
+    let n_specimens = seeds.len();
+    if n_specimens == 0 {
+        return Err("a calibration needs at least one specimen".into());
+    }
+    let mut sims: Vec<(f64, Curve)> = Vec::new();
+    // runs j = 0.. of a batch: (D0b, specimen); rank j mod N runs j and sends its curve to all
+    let mut batch = |trials: &[(f64, usize)], sims: &mut Vec<(f64, Curve)>| -> Result<Vec<Curve>, String> {
+        let base = sims.len();
+        let mine: Result<Vec<f64>, String> = (|| {
+            let mut words = Vec::new();
+            for (j, &(d0, sp)) in trials.iter().enumerate().filter(|(j, _)| ranks.owns(*j)) {
+                let c = run(d0, sp, base + j)?;
+                words.extend([j as f64, c.time_s.len() as f64]);
+                words.extend_from_slice(&c.time_s);
+                words.extend_from_slice(&c.relative_density);
+            }
+            Ok(words)
+        })();
+        meet(ranks, "the calibration's DEM runs", mine.as_ref().map(|_| ()).map_err(Clone::clone), |m| m)?;
+        let mut got: Vec<Option<Curve>> = vec![None; trials.len()];
+        for m in ranks.exchange(vec![mine?; ranks.size()]) {
+            let mut rest = &m[..];
+            while rest.len() >= 2 {
+                let (j, n) = (rest[0] as usize, rest[1] as usize);
+                let c = rest.get(2..2 + 2 * n).ok_or("a calibration run's curve arrived cut short")?;
+                got[j] = Some(Curve { time_s: c[..n].to_vec(), relative_density: c[n..].to_vec() });
+                rest = &rest[2 + 2 * n..];
+            }
+        }
+        let curves: Vec<Curve> = got.into_iter().collect::<Option<_>>().ok_or("a calibration run's curve did not arrive")?;
+        sims.extend(trials.iter().zip(&curves).map(|(t, c)| (t.0, c.clone())));
+        Ok(curves)
     };
     let ms = std::slice::from_ref(measured);
-    let (mut cal, jac) = calibrate_d0_with(ms, d0_start, bracket, tol_ln, fit, |d0| {
-        let k = sims.len();
-        Ok(vec![run(d0, &first.pressed, out.join(format!("run-{k:02}")), &format!("run {}", k + 1), &mut sims)?])
+    let sr = search(ms, d0_start, bracket, tol_ln, fit, &mut |d0s: &[f64]| {
+        let trials: Vec<(f64, usize)> = d0s.iter().map(|&d| (d, 0)).collect();
+        Ok(batch(&trials, &mut sims)?.into_iter().map(|c| vec![c]).collect())
     })?;
-    if specimens.len() > 1 {
-        let x = cal.d0_m2_s.ln();
-        let at_x = sims.iter().rev().find(|c| c.0 == cal.d0_m2_s).map(|c| c.1.clone()).ok_or("the optimum's curve is missing")?;
-        let r0 = residuals(ms, std::slice::from_ref(&at_x), fit);
-        let mut others = Vec::new();
-        for sp in &specimens[1..] {
-            let c = run(cal.d0_m2_s, &sp.pressed, out.join(format!("specimen-{}", sp.seed)), &format!("specimen {}", sp.seed), &mut sims)?;
-            others.push(residuals(ms, std::slice::from_ref(&c), fit));
-        }
-        let (mean, spread) = specimen_spread(x, &jac, &r0, &others, cal.ln_d0_se, specimens.iter().map(|sp| sp.seed).collect());
+    // the last batch: the sensitivity runs and the optimum on the first specimen, the others there
+    let x = sr.x;
+    let mut trials: Vec<(f64, usize)> = sensitivity_trials(x).iter().map(|&d| (d, 0)).collect();
+    trials.extend((1..n_specimens).map(|j| (x.exp(), j)));
+    let last = batch(&trials, &mut sims)?;
+    let one = |c: &Curve| std::slice::from_ref(c).to_vec();
+    let (pm, rest) = last.split_at(3);
+    let (mut cal, jac) = conclude(ms, fit, sr, [&one(&pm[0]), &one(&pm[1]), &one(&pm[2])]);
+    if n_specimens > 1 {
+        let r0 = residuals(ms, &one(&pm[2]), fit);
+        let others: Vec<Vec<f64>> = rest.iter().map(|c| residuals(ms, &one(c), fit)).collect();
+        let (mean, spread) = specimen_spread(x, &jac, &r0, &others, cal.ln_d0_se, seeds.to_vec());
         let hw = half_width_95(cal.ln_d0_se, &spread);
         cal.d0_m2_s = mean.exp();
         cal.d0_ci95_m2_s = ((mean - hw).exp(), (mean + hw).exp());
         cal.ln_d0_se = hw / 1.96;
-        cal.runs += specimens.len() - 1;
+        cal.runs += n_specimens - 1;
         cal.specimens = Some(spread);
     }
     Ok((cal, sims))
@@ -478,6 +655,58 @@ mod tests {
         assert!((c.d0_m2_s / truth - 1.0).abs() < 0.05, "{c:?}");
         assert!(c.d0_ci95_m2_s.0 < truth && truth < c.d0_ci95_m2_s.1, "{c:?}");
         assert!(c.rms_residual < 0.01 && c.runs < 40, "{c:?}");
+    }
+
+    /// The spread calibration is the serial one bit for bit, every run made once, by the rank the
+    /// batch gives it, and the independent runs really spread. The stand-in DEM: specimen j is a
+    /// packing whose curve sits 0.004 j higher (a green-density offset) and densifies (1 + 0.03 j)
+    /// times faster.
+    #[test]
+    fn a_calibration_spread_over_ranks_is_the_serial_one() {
+        use sinterscale_core::ranks::{Local, Single};
+        use std::sync::Mutex;
+        let times: Vec<f64> = (1..=40).map(|k| k as f64 * 45.0).collect();
+        let measured = model(7e-5, &times);
+        let sim_times: Vec<f64> = (0..=400).map(|k| k as f64 * 5.0).collect();
+        let dem = |d0: f64, j: usize| {
+            let mut c = model(d0 * (1.0 + 0.03 * j as f64), &sim_times);
+            c.relative_density.iter_mut().for_each(|y| *y += 0.004 * j as f64);
+            c
+        };
+        let seeds = [11, 12, 13, 14];
+        let calibrate = |ranks: &dyn Ranks, made: &Mutex<Vec<(usize, usize, usize)>>| {
+            calibrate_specimens(&seeds, &measured, 1.24e-5, (1e-6, 1e-3), 0.01, CurveFit::Densification, ranks, &mut |d0, j, k| {
+                made.lock().unwrap().push((ranks.rank(), j, k));
+                Ok(dem(d0, j))
+            })
+        };
+        let serial_made = Mutex::new(Vec::new());
+        let serial = calibrate(&Single, &serial_made).unwrap();
+        let serial_made = serial_made.into_inner().unwrap();
+        // the serial numbering is 0, 1, 2, … in evaluation order
+        assert_eq!(serial_made.iter().map(|m| m.2).collect::<Vec<_>>(), (0..serial_made.len()).collect::<Vec<_>>());
+        assert_eq!(serial.0.specimens.as_ref().unwrap().seeds, seeds);
+        assert_eq!(serial.0.runs, serial_made.len());
+        for size in [2, 3] {
+            let team = Local::team(size);
+            let made = Mutex::new(Vec::new());
+            let got: Vec<_> = std::thread::scope(|s| {
+                let hs: Vec<_> = team.iter().map(|r| s.spawn(|| calibrate(r, &made).unwrap())).collect();
+                hs.into_iter().map(|h| h.join().unwrap()).collect()
+            });
+            for (rank, g) in got.iter().enumerate() {
+                assert_eq!(g.0, serial.0, "{size} ranks, rank {rank}: the calibration");
+                assert_eq!(g.1, serial.1, "{size} ranks, rank {rank}: the simulated curves");
+            }
+            let mut made = made.into_inner().unwrap();
+            made.sort_by_key(|m| m.2);
+            // every run made once, with the serial numbering and specimen
+            assert_eq!(made.iter().map(|m| (m.1, m.2)).collect::<Vec<_>>(), serial_made.iter().map(|m| (m.1, m.2)).collect::<Vec<_>>());
+            // the batches spread: the first two runs, and the last batch (3 + 3 specimens)
+            assert_eq!((made[0].0, made[1].0), (0, 1), "{size} ranks");
+            let last: Vec<usize> = made[made.len() - 6..].iter().map(|m| m.0).collect();
+            assert_eq!(last, (0..6).map(|j| j % size).collect::<Vec<_>>(), "{size} ranks");
+        }
     }
 
     #[test]
