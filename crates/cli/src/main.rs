@@ -84,7 +84,7 @@ fn spreads(c: &Command) -> bool {
         c,
         Command::Moduli(_)
             | Command::Md(cmd::md::Cmd::Diffusion { .. })
-            | Command::Dem(cmd::dem::Cmd::Press { .. } | cmd::dem::Cmd::Calibrate { .. })
+            | Command::Dem(cmd::dem::Cmd::Press { .. } | cmd::dem::Cmd::Sinter { .. } | cmd::dem::Cmd::Calibrate { .. })
     )
 }
 
@@ -119,7 +119,7 @@ fn run(cli: Cli) -> i32 {
     if ranks.size() > 1 && !spreads(&cli.command) {
         if ranks.is_root() {
             ctx.fail(&anyhow::anyhow!(
-                "this command runs on one process; under MPI ({} ranks) only `sinter md diffusion`, `sinter moduli` and `sinter dem calibrate` spread their runs over the ranks, and `sinter dem press` its steps (docs/mpi.md)",
+                "this command runs on one process; under MPI ({} ranks) only `sinter md diffusion`, `sinter moduli` and `sinter dem calibrate` spread their runs over the ranks, and `sinter dem press` and `sinter dem sinter` their steps (docs/mpi.md)",
                 ranks.size()
             ));
         }

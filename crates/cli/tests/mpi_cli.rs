@@ -227,6 +227,62 @@ fn two_ranks_calibrate_as_one_does() {
     same_files(&a.path().join("out"), &b.path().join("out"), &["run-01/sinter.csv", "specimen-3024/sinter.csv"]);
 }
 
+/// The quick hot pressing (examples/dem/sinter-quick.toml: 300 spheres, the paper's cycle) with
+/// a checkpoint every 1200 s of its cycle.
+fn quick_sinter_with_checkpoints() -> String {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let text = std::fs::read_to_string(root.join("examples/dem/sinter-quick.toml")).unwrap();
+    assert!(text.contains("\n[sinter]\n"), "examples/dem/sinter-quick.toml has a [sinter] table");
+    text.replace("\n[sinter]\n", "\n[sinter]\ncheckpoint_every_s = 1200.0\n")
+}
+
+/// The thermal cycle cut into slabs: a hot pressing killed in its cycle on one rank (after its
+/// second checkpoint, 2400 s into the heating) and resumed under `mpirun -np 2` ends where the
+/// uninterrupted run on one rank ends, to round-off (the cycle is dissipative: a one-ulp shift
+/// of one centre moves its curve by 5e-15, tests/hot_press_spread.rs in crates/dem), and rank 0
+/// writes the rows. From another cold pressing (a whole run on 2 ranks) the results would only
+/// agree within the seed-to-seed scatter, as the pressings' do.
+#[test]
+fn a_hot_pressing_resumes_on_two_ranks_to_one_ranks_run() {
+    let (a, b) = twins(&[("sinter.toml", &quick_sinter_with_checkpoints())]);
+    let args = ["dem", "sinter", "sinter.toml", "--threads", "1", "--out", "out", "--json"];
+    let (ok, sa, err) = common::sinter(&args, a.path());
+    assert!(ok, "one rank: {err}");
+    let killed = std::process::Command::new(env!("CARGO_BIN_EXE_sinter"))
+        .args(args)
+        .current_dir(b.path())
+        .env("SINTERSCALE_TEST_ABORT_AFTER_CHECKPOINTS", "2")
+        .output()
+        .unwrap();
+    assert!(!killed.status.success(), "the run was not cut short");
+    let mut resume = args.to_vec();
+    resume.extend(["--resume", "out/checkpoint.bin"]);
+    let (ok, sb, err) = mpirun(2, &resume, b.path());
+    assert!(ok, "resumed on 2 ranks: {err}");
+    let json = |s: &str| -> serde_json::Value { serde_json::from_str(s).unwrap_or_else(|e| panic!("not one JSON summary ({e}): {s}")) };
+    let (one, two) = (json(&sa), json(&sb));
+    assert_eq!((one["ranks"].as_u64(), two["ranks"].as_u64()), (Some(1), Some(2)));
+    let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k} in {v}"));
+    for k in ["relative_density_final", "shrinkage_final", "neck_radius_over_r_final", "relative_density_hold_start"] {
+        let (x, y) = (f(&one, k), f(&two, k));
+        assert!(((x - y) / x).abs() < 1e-11, "{k}: {x} on one rank, {y} resumed on two");
+    }
+    assert_eq!(two["lost_contact_states"].as_u64(), Some(0));
+    // every row, the ones before the checkpoint and the ones rank 0 wrote after it, to 1e-7
+    // (the unbalanced force ratio, a small difference of large sums, moves by 1.2e-9)
+    let rows = |d: &Path| -> Vec<Vec<f64>> {
+        let t = std::fs::read_to_string(d.join("out/sinter.csv")).unwrap();
+        t.lines().skip(1).map(|l| l.split(',').map(|x| x.parse::<f64>().unwrap_or(f64::NAN)).collect()).collect()
+    };
+    let (ra, rb) = (rows(a.path()), rows(b.path()));
+    assert_eq!(ra.len(), rb.len());
+    for (x, y) in ra.iter().zip(&rb) {
+        for (u, v) in x.iter().zip(y) {
+            assert!(u == v || (u - v).abs() <= 1e-7 * u.abs().max(v.abs()) || (u.is_nan() && v.is_nan()), "row {x:?} against {y:?}");
+        }
+    }
+}
+
 /// The summary of a `sinter dem press --json` run.
 fn press_summary(out: &str) -> serde_json::Value {
     let v: serde_json::Value = serde_json::from_str(out).unwrap_or_else(|e| panic!("not one JSON summary ({e}): {out}"));

@@ -170,10 +170,11 @@ fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
 fn sinter_text(s: &hot_press::SinterSummary) -> String {
     let w = &s.stage_wall_s;
     format!(
-        "{}\n  particles {}, threads {}, D0b {:.4e} m²/s, Q {:.1} kJ/mol\n  wall {:.2} s: settle {:.2}, press {:.2}, heating {:.2}, hold {:.2}, cooling {:.2}\n  cold pressing: {} steps at dt {:.3e} s (mass scale {}), green density {:.4} (inner {:.4})\n  cycle: {} steps at dt {:.3e} s, mass scale {:.3e} (k_max {:.3e} N/m), punch mass {:.3e} kg\n  relative density: start of hold {:.4} (inner {:.4}), end of hold {:.4} (inner {:.4}), final {:.4}\n  shrinkage {:.4}, neck a/r {:.4}, largest density drop in the hold {:.2e}\n  quasi-static: kinetic/elastic ≤ {:.3e}, unbalanced force ratio ≤ {:.3e}, pressure error in the hold ≤ {:.3e}\n{}  outputs: {}\n",
+        "{}\n  particles {}, threads {}{}, D0b {:.4e} m²/s, Q {:.1} kJ/mol\n  wall {:.2} s: settle {:.2}, press {:.2}, heating {:.2}, hold {:.2}, cooling {:.2}\n  cold pressing: {} steps at dt {:.3e} s (mass scale {}), green density {:.4} (inner {:.4})\n  cycle: {} steps at dt {:.3e} s, mass scale {:.3e} (k_max {:.3e} N/m), punch mass {:.3e} kg\n  relative density: start of hold {:.4} (inner {:.4}), end of hold {:.4} (inner {:.4}), final {:.4}\n  shrinkage {:.4}, neck a/r {:.4}, largest density drop in the hold {:.2e}\n  quasi-static: kinetic/elastic ≤ {:.3e}, unbalanced force ratio ≤ {:.3e}, pressure error in the hold ≤ {:.3e}\n{}  outputs: {}\n",
         if s.title.is_empty() { "dem sinter" } else { &s.title },
         s.particles,
         s.threads,
+        if s.ranks > 1 { format!(" on each of {} ranks", s.ranks) } else { String::new() },
         s.d0b_m2_s,
         s.q_j_mol / 1e3,
         s.wall_s,
@@ -303,13 +304,21 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
                 setup.law.params.material.gb_diffusion.d0_m2_s = d;
             }
             let pool = pool(threads.or(setup.press.threads))?;
+            // under `mpirun -np N` each run's steps are spread over the ranks (domain
+            // decomposition); every rank measures the same whole world: rank 0 tells the progress
+            let ranks = sinterscale_core::ranks::current();
+            let mut say = |m: &str| {
+                if ranks.is_root() {
+                    ctx.progress(m)
+                }
+            };
             if let Some(ck) = resume {
                 anyhow::ensure!(
                     setup.sweep.is_empty(),
                     "--resume: {} is a pressure sweep; resume one run of it with its own config (OUT/p-<MPa>MPa)",
                     config.display()
                 );
-                let s = pool.install(|| hot_press::resume(&setup, &ck, &mut |m: &str| ctx.progress(m)))?;
+                let s = pool.install(|| hot_press::resume_on(&setup, &ck, ranks, &mut say))?;
                 ctx.report(&sinter_text(&s), &serde_json::to_value(&s)?);
                 return Ok(());
             }
@@ -317,14 +326,14 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
             let mut summaries = Vec::new();
             let mut text = String::new();
             for r in &runs {
-                ctx.progress(&format!(
+                say(&format!(
                     "dem sinter: {} particles, threads {}, cycle {:.0} s, into {}",
                     r.press.packing.len(),
                     pool.current_num_threads(),
                     r.duration,
                     r.press.out_dir.display()
                 ));
-                let s = pool.install(|| hot_press::run(r, &mut |m: &str| ctx.progress(m)))?;
+                let s = pool.install(|| hot_press::run_on(r, ranks, &mut say))?;
                 text.push_str(&sinter_text(&s));
                 summaries.push(s);
             }
@@ -332,7 +341,9 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
                 ctx.report(&text, &serde_json::to_value(&summaries[0])?);
             } else {
                 let sweep = serde_json::json!({ "pressures_pa": setup.sweep, "runs": summaries });
-                sinterscale_core::io::write_json(&setup.press.out_dir.join("sweep.json"), &sweep)?;
+                if ranks.is_root() {
+                    sinterscale_core::io::write_json(&setup.press.out_dir.join("sweep.json"), &sweep)?;
+                }
                 ctx.report(&text, &sweep);
             }
         }

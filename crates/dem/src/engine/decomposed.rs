@@ -32,6 +32,7 @@
 //! states the bounds of the pressing benchmark).
 
 use crate::engine::domain::{KeyedState, Slabs};
+use crate::engine::measure::QuasiStaticSums;
 use crate::engine::walls::N_WALLS;
 use crate::engine::world::{WallOut, World};
 use crate::laws::{ContactLaw, ContactState, PairOut};
@@ -57,30 +58,140 @@ pub struct SpreadStats {
 /// afterwards every rank holds the same whole world again. One rank: `w.run(nsteps)`. A die world
 /// only; every rank must call it with the same world and `nsteps`.
 pub fn run_spread<L: ContactLaw + Clone>(w: &mut World<L>, nsteps: u64, ranks: &dyn Ranks) -> SpreadStats {
-    if ranks.size() <= 1 || nsteps == 0 {
-        let (r0, l0) = (w.rebuilds, w.lost_states);
-        w.run(nsteps);
-        return SpreadStats { rebuilds: w.rebuilds - r0, migrations: 0, lost_states: w.lost_states - l0, ghosts: 0 };
-    }
-    assert!(w.cell.is_none(), "periodic worlds are not decomposed");
-    if !w.flags().0 {
-        // forces at the start, as `run` computes them (every rank alike)
-        w.compute_forces();
-    }
-    let mut rank = RankWorld::take(w, ranks);
-    for s in 0..nsteps {
-        rank.step(ranks, s + 1 < nsteps);
-    }
-    let stats = SpreadStats {
-        rebuilds: rank.rebuilds,
-        migrations: ranks.sum(rank.migrations as f64) as u64,
-        lost_states: ranks.sum(rank.w.lost_states as f64) as u64,
-        ghosts: rank.owned.iter().filter(|&&o| !o).count(),
-    };
-    rank.gather_into(w, ranks);
-    w.rebuilds += stats.rebuilds;
-    w.lost_states += stats.lost_states;
+    let mut spread = Spread::new();
+    let stats = spread.run(w, nsteps, ranks);
+    spread.sync(w, ranks);
     stats
+}
+
+/// A decomposition kept from one chunk of steps to the next, for a process that steps in short
+/// chunks (the hot pressing's thermal cycle: 10 steps between its updates of the temperature and
+/// the expansion) and needs the whole world only now and then (its rows, frames, checkpoints and
+/// checks). [`run_spread`] takes the slabs and gathers the whole world at every call; a
+/// `Spread` takes them once and gathers on request ([`Spread::sync`]).
+///
+/// Between [`Spread::run`] and [`Spread::sync`] the whole world's spheres and contacts are stale;
+/// its clock, die and punch (so its relative density and punch force), its rebuild and lost-state
+/// counts are current. A change to the world between chunks must go through [`Spread::each`],
+/// which makes it on the whole world and on this rank's alike (elementwise changes: masses, the
+/// step, the temperature, the expansion, a rebuild asked for). At every sync the cuts are placed
+/// again by counts when a rank holds over 5 % more spheres than the mean (the compact shrinks
+/// along the cut axis), and the spheres migrate at the next chunk. One rank: the whole world runs
+/// itself, and `each`, `run` and `sync` are `World`'s own, bit for bit.
+pub struct Spread<L: ContactLaw> {
+    rank: Option<RankWorld<L>>,
+    /// The whole world holds the rank worlds' state (no chunk run since the last sync).
+    synced: bool,
+    /// Cuts placed again at the last sync, for the next chunk.
+    recut: Option<Slabs>,
+}
+
+impl<L: ContactLaw + Clone> Default for Spread<L> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<L: ContactLaw + Clone> Spread<L> {
+    pub fn new() -> Self {
+        Spread { rank: None, synced: true, recut: None }
+    }
+
+    /// Makes the change `op` on the whole world and on this rank's world alike.
+    pub fn each(&mut self, w: &mut World<L>, mut op: impl FnMut(&mut World<L>)) {
+        op(w);
+        if let Some(r) = self.rank.as_mut() {
+            op(&mut r.w);
+        }
+    }
+
+    /// Advances by `nsteps` steps over `ranks` (every rank calls it alike). A sphere gone
+    /// non-finite syncs the whole world at once, so that the caller's check finds it there.
+    pub fn run(&mut self, w: &mut World<L>, nsteps: u64, ranks: &dyn Ranks) -> SpreadStats {
+        if ranks.size() <= 1 || nsteps == 0 {
+            let (r0, l0) = (w.rebuilds, w.lost_states);
+            w.run(nsteps);
+            return SpreadStats { rebuilds: w.rebuilds - r0, migrations: 0, lost_states: w.lost_states - l0, ghosts: 0 };
+        }
+        assert!(w.cell.is_none(), "periodic worlds are not decomposed");
+        let mut rank = match self.rank.take() {
+            None => {
+                if !w.flags().0 {
+                    // forces at the start, as `run` computes them (every rank alike)
+                    w.compute_forces();
+                }
+                RankWorld::take(w, ranks)
+            }
+            Some(mut r) => {
+                r.restart(self.recut.take(), ranks);
+                r
+            }
+        };
+        let (r0, m0, l0) = (rank.rebuilds, rank.migrations, rank.w.lost_states);
+        for s in 0..nsteps {
+            rank.step(ranks, s + 1 < nsteps);
+        }
+        let stats = SpreadStats {
+            rebuilds: rank.rebuilds - r0,
+            migrations: ranks.sum((rank.migrations - m0) as f64) as u64,
+            lost_states: ranks.sum((rank.w.lost_states - l0) as f64) as u64,
+            ghosts: rank.owned.iter().filter(|&&o| !o).count(),
+        };
+        w.rebuilds += stats.rebuilds;
+        w.lost_states += stats.lost_states;
+        (w.die, w.time, w.step) = (rank.w.die.clone(), rank.w.time, rank.w.step);
+        let p = &rank.w.particles;
+        let bad = (0..p.len()).any(|i| rank.owned[i] && !(p.pos[i].is_finite() && p.vel[i].is_finite()));
+        self.rank = Some(rank);
+        self.synced = false;
+        if ranks.any(bad) {
+            self.sync(w, ranks);
+        }
+        stats
+    }
+
+    /// The quasi-static indicators of [`World::measure`] (kinetic energy, elastic energy, the
+    /// unbalanced force ratio) without gathering (collective): each rank sums its spheres and
+    /// the pairs whose lower id it owns, and the sums add up in rank order. One rank, or a whole
+    /// world in sync: `w.measure`'s, bit for bit.
+    pub fn quasi_static(&self, w: &World<L>, ranks: &dyn Ranks) -> (f64, f64, f64) {
+        let Some(r) = self.rank.as_ref().filter(|_| !self.synced) else {
+            let m = w.measure(None);
+            return (m.kinetic_energy_j, m.elastic_energy_j, m.unbalanced_force_ratio);
+        };
+        let (p, c) = (&r.w.particles, &r.w.contacts);
+        let lower_owned = |k: usize| {
+            let [a, b] = c.pairs[k];
+            let (a, b) = (a as usize, b as usize);
+            r.owned[if p.id[a] < p.id[b] { a } else { b }]
+        };
+        let mine = r.w.quasi_static_sums(|i| r.owned[i], lower_owned).to_words();
+        let mut q = QuasiStaticSums::default();
+        for m in ranks.exchange(vec![mine; ranks.size()]) {
+            q.add_words(&m);
+        }
+        q.indicators(w.particles.len())
+    }
+
+    /// Gathers the whole world on every rank (collective), as after `World::run`.
+    pub fn sync(&mut self, w: &mut World<L>, ranks: &dyn Ranks) {
+        if self.synced {
+            return;
+        }
+        self.synced = true;
+        let Some(r) = self.rank.as_mut() else { return };
+        r.gather_into(w, ranks);
+        let counts: Vec<usize> = {
+            let s = &r.slabs;
+            let mut c = vec![0; s.ranks()];
+            w.particles.pos.iter().for_each(|x| c[s.owner(*x)] += 1);
+            c
+        };
+        let mean = w.particles.len() as f64 / counts.len() as f64;
+        if counts.iter().any(|&c| c as f64 > 1.05 * mean) {
+            self.recut = Some(Slabs::even(&w.particles.pos, ranks.size()));
+        }
+    }
 }
 
 /// Whether a sphere at `x` of radius `r` is rank `d`'s: its owner (every sphere has one, a
@@ -161,6 +272,42 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         r
     }
 
+    /// The start of a later chunk, as `World::run` starts: the slabs placed again (`recut`) or a
+    /// rebuild asked for between the chunks (or due with forces to evaluate) migrate the
+    /// spheres; forces no longer valid (an expansion) are evaluated again, the punch's reaction
+    /// summed over the ranks; then the first half-kick and drift. A ghost's force is this rank's share only, so its owner's
+    /// kinematics replace it at once (one forward message).
+    fn restart(&mut self, recut: Option<Slabs>, ranks: &dyn Ranks) {
+        let (valid, rebuild) = self.w.flags();
+        let moved = recut.is_some();
+        if let Some(s) = recut {
+            self.slabs = s;
+        }
+        if rebuild || moved || (!valid && self.rebuild_due) {
+            let t = Instant::now();
+            self.migrate(ranks);
+            self.w.times.neighbour += t.elapsed();
+            self.rebuild_due = false;
+        }
+        if !valid {
+            // `World::compute_forces` on this rank's list (no rebuild pending), then the punch's
+            // reaction from the owned spheres' shares (a migration alone carries the owners'
+            // forces with the spheres)
+            self.w.set_flags(false, false);
+            self.w.compute_forces();
+            let mine: f64 = (0..self.owned.len()).filter(|&i| self.owned[i]).map(|i| self.w.wall_out[i].punch.z).sum();
+            let total = ranks.sum(mine);
+            if let Some(p) = self.w.die.punch.as_mut() {
+                p.force = -total;
+            }
+        }
+        let t = Instant::now();
+        self.w.first_kick_drift();
+        self.w.times.integrate += t.elapsed();
+        let far = self.w.flags().1;
+        self.rebuild_due = self.forward(ranks, 0.0, far).1 || self.rebuild_due;
+    }
+
     /// Whether sphere i is rank `d`'s: owned, or a ghost there.
     fn member(&self, d: usize, i: usize) -> bool {
         member(&self.slabs, self.reach, d, self.w.particles.pos[i], self.w.particles.radius[i])
@@ -213,7 +360,10 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         // the punch's reaction: the owned spheres' share, then every rank's in rank order
         let mine: f64 = (0..self.owned.len()).filter(|&i| self.owned[i]).map(|i| self.w.wall_out[i].punch.z).sum();
         let far = self.w.flags().1;
-        let (total, far) = self.forward(ranks, mine, far, continue_step);
+        // the ghosts' kinematics after every step, the last one's too: a later chunk may evaluate
+        // forces before it steps (after an expansion), and the damping reads the ghosts'
+        // velocities (without them the thermal cycle drifted from one rank's by 3e-5 in density)
+        let (total, far) = self.forward(ranks, mine, far);
         if let Some(p) = self.w.die.punch.as_mut() {
             p.force = -total;
         }
@@ -222,10 +372,10 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
     }
 
     /// The ghosts' positions, velocities and angular velocities from their owners (after the
-    /// drift of the next step; not after the last step, whose ghosts are not used); returns the
-    /// sum over ranks of `x` and whether `far` is true on any rank.
-    fn forward(&mut self, ranks: &dyn Ranks, x: f64, far: bool, kinematics: bool) -> (f64, bool) {
-        let words = if kinematics { KINEMATIC_WORDS } else { 0 };
+    /// particle stage: the drift of the next step, or the last step's second half-kick); returns
+    /// the sum over ranks of `x` and whether `far` is true on any rank.
+    fn forward(&mut self, ranks: &dyn Ranks, x: f64, far: bool) -> (f64, bool) {
+        let words = KINEMATIC_WORDS;
         let p = &self.w.particles;
         let out: Vec<Vec<f64>> = self
             .send
@@ -234,12 +384,10 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
                 let mut m = Vec::with_capacity(2 + words * list.len());
                 m.push(x);
                 m.push(f64::from(u8::from(far)));
-                if kinematics {
-                    for &i in list {
-                        let i = i as usize;
-                        for v in [p.pos[i], p.vel[i], p.omega[i]] {
-                            m.extend_from_slice(&v.to_array());
-                        }
+                for &i in list {
+                    let i = i as usize;
+                    for v in [p.pos[i], p.vel[i], p.omega[i]] {
+                        m.extend_from_slice(&v.to_array());
                     }
                 }
                 m
@@ -254,12 +402,10 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         for (list, m) in self.recv.iter().zip(&back) {
             total += m[0];
             any |= m[1] != 0.0;
-            if kinematics {
-                for (k, &i) in list.iter().enumerate() {
-                    let i = i as usize;
-                    let v = |j: usize| DVec3::from_slice(&m[2 + words * k + 3 * j..]);
-                    (p.pos[i], p.vel[i], p.omega[i]) = (v(0), v(1), v(2));
-                }
+            for (k, &i) in list.iter().enumerate() {
+                let i = i as usize;
+                let v = |j: usize| DVec3::from_slice(&m[2 + words * k + 3 * j..]);
+                (p.pos[i], p.vel[i], p.omega[i]) = (v(0), v(1), v(2));
             }
         }
         (total, any)
@@ -358,8 +504,8 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
     }
 
     /// Every rank's owned spheres and kept pairs (with their last results) into `whole`, on every
-    /// rank; the spheres sorted by id.
-    fn gather_into(self, whole: &mut World<L>, ranks: &dyn Ranks) {
+    /// rank; the spheres sorted by id. The rank's stage times move into the whole world's.
+    fn gather_into(&mut self, whole: &mut World<L>, ranks: &dyn Ranks) {
         let mut m = Vec::new();
         let owned: Vec<usize> = (0..self.owned.len()).filter(|&i| self.owned[i]).collect();
         m.push(owned.len() as f64);
@@ -420,6 +566,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         whole.times.pairs += t.pairs;
         whole.times.particles += t.particles;
         whole.times.exchange += t.exchange;
+        self.w.times = Default::default();
         // forces valid; the list is the gathered pairs', rebuilt before the next step
         whole.set_flags(true, true);
     }

@@ -8,6 +8,43 @@ use crate::laws::{ContactGeometry, ContactLaw, Partner};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+/// The additive parts of the quasi-static indicators ([`World::quasi_static_sums`]): over the
+/// ranks of a decomposed run they add up to the whole world's.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct QuasiStaticSums {
+    pub kinetic: f64,
+    pub elastic: f64,
+    /// Σ |F| over the contacts (pairs and walls).
+    pub contact_force: f64,
+    /// Σ |F_net| over the spheres.
+    pub net_force: f64,
+    pub contacts: f64,
+    pub wall_contacts: f64,
+}
+
+impl QuasiStaticSums {
+    pub fn to_words(self) -> Vec<f64> {
+        vec![self.kinetic, self.elastic, self.contact_force, self.net_force, self.contacts, self.wall_contacts]
+    }
+
+    pub fn add_words(&mut self, w: &[f64]) {
+        self.kinetic += w[0];
+        self.elastic += w[1];
+        self.contact_force += w[2];
+        self.net_force += w[3];
+        self.contacts += w[4];
+        self.wall_contacts += w[5];
+    }
+
+    /// Kinetic energy, elastic energy and the unbalanced force ratio (mean |F_net| over the mean
+    /// contact force) of `n` spheres.
+    pub fn indicators(&self, n: usize) -> (f64, f64, f64) {
+        let net = self.net_force / n.max(1) as f64;
+        let mean_contact = self.contact_force / (self.contacts + self.wall_contacts).max(1.0);
+        (self.kinetic, self.elastic, if mean_contact > 0.0 { net / mean_contact } else { f64::NAN })
+    }
+}
+
 /// A measuring cylinder about the die axis: radius, and the axial margin kept from the bottom
 /// plate and from the top of the powder column.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -301,30 +338,26 @@ impl<L: ContactLaw> World<L> {
         }
     }
 
-    pub fn measure(&self, inner: Option<InnerCylinder>) -> Measurements {
-        let area = self.die.area();
-        let (mut fb, mut fwn, mut fwz, mut fp, mut wc) = (0.0, 0.0, 0.0, 0.0, 0usize);
-        let mut contact_sum = 0.0;
-        for w in &self.wall_out {
-            fb += w.bottom.z;
-            fwn += w.cylinder_normal;
-            fwz += w.cylinder.z;
-            fp -= w.punch.z;
-            wc += w.touching.count_ones() as usize;
-            contact_sum += w.bottom.length() + w.cylinder.length() + w.punch.length();
+    /// The sums behind the quasi-static indicators of [`World::measure`] over the spheres
+    /// `sphere(i)` keeps and the pairs `pair(k)` keeps (all of them in `measure`; a rank's share
+    /// in a decomposed run: its own spheres, the pairs whose lower id it owns).
+    pub(crate) fn quasi_static_sums(&self, sphere: impl Fn(usize) -> bool, pair: impl Fn(usize) -> bool) -> QuasiStaticSums {
+        let p = &self.particles;
+        let mut q = QuasiStaticSums::default();
+        for (_, w) in self.wall_out.iter().enumerate().filter(|(i, _)| sphere(*i)) {
+            q.wall_contacts += w.touching.count_ones() as f64;
+            q.contact_force += w.bottom.length() + w.cylinder.length() + w.punch.length();
         }
-        let (z, contacts, _) = self.coordination();
-        let mut eel = 0.0;
         for (k, o) in self.contacts.out.iter().enumerate() {
-            if o.h > 0.0 {
+            if o.h > 0.0 && pair(k) {
                 let g = self.pair_geometry(k);
-                eel += self.law.elastic_energy(&g, &self.contacts.state[k]);
-                contact_sum += o.f.length();
+                q.elastic += self.law.elastic_energy(&g, &self.contacts.state[k]);
+                q.contact_force += o.f.length();
+                q.contacts += 1.0;
             }
         }
-        let p = &self.particles;
         // wall contacts' elastic energy (normal part only needs the overlap)
-        for i in 0..p.len() {
+        for i in (0..p.len()).filter(|&i| sphere(i)) {
             let w = self.wall_out[i];
             let x = p.pos[i];
             let r = p.radius[i];
@@ -341,7 +374,7 @@ impl<L: ContactLaw> World<L> {
                     mat_j: self.die.material,
                     partner: Partner::Wall(id),
                 };
-                eel += self.law.elastic_energy(&g, &self.wall_state[3 * i + id as usize]);
+                q.elastic += self.law.elastic_energy(&g, &self.wall_state[3 * i + id as usize]);
             };
             if w.touching & 1 != 0 {
                 add(WallId::Bottom, r - (x.z - self.die.bottom_z), DVec3::NEG_Z);
@@ -354,10 +387,27 @@ impl<L: ContactLaw> World<L> {
                 add(WallId::Punch, r - (pu.z - x.z), DVec3::Z);
             }
         }
-        let n = p.len().max(1) as f64;
-        let net: f64 = p.force.iter().map(|f| f.length()).sum::<f64>() / n;
-        let ncont = (contacts + wc).max(1) as f64;
-        let mean_contact = contact_sum / ncont;
+        for i in (0..p.len()).filter(|&i| sphere(i)) {
+            q.kinetic += 0.5 * p.mass[i] * p.vel[i].length_squared() + 0.5 * p.inertia[i] * p.omega[i].length_squared();
+            q.net_force += p.force[i].length();
+        }
+        q
+    }
+
+    pub fn measure(&self, inner: Option<InnerCylinder>) -> Measurements {
+        let area = self.die.area();
+        let (mut fb, mut fwn, mut fwz, mut fp) = (0.0, 0.0, 0.0, 0.0);
+        for w in &self.wall_out {
+            fb += w.bottom.z;
+            fwn += w.cylinder_normal;
+            fwz += w.cylinder.z;
+            fp -= w.punch.z;
+        }
+        let (z, contacts, _) = self.coordination();
+        let p = &self.particles;
+        let q = self.quasi_static_sums(|_| true, |_| true);
+        let (ke, eel, ub) = q.indicators(p.len());
+        let wc = q.wall_contacts as usize;
         let weight = p.mass.iter().sum::<f64>() / self.params.mass_scale * self.params.gravity.length();
         let h = self.column_height();
         Measurements {
@@ -378,9 +428,9 @@ impl<L: ContactLaw> World<L> {
             coordination: z,
             contacts,
             wall_contacts: wc,
-            kinetic_energy_j: p.kinetic_energy(),
+            kinetic_energy_j: ke,
             elastic_energy_j: eel,
-            unbalanced_force_ratio: if mean_contact > 0.0 { net / mean_contact } else { f64::NAN },
+            unbalanced_force_ratio: ub,
             weight_n: weight,
         }
     }

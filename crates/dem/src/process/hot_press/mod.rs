@@ -32,7 +32,9 @@ mod rows;
 mod run;
 
 pub use rows::{density_curve, mean_contact_radius, mean_neck, measure_row, SinterRow, SinterSummary, StageWall, COLUMNS};
-pub use run::{build_world, max_normal_stiffness, press_stage, resume, run, sinter_stage, Pressed};
+pub use run::{
+    build_world, max_normal_stiffness, press_stage, press_stage_on, resume, resume_on, run, run_on, sinter_stage, sinter_stage_on, Pressed,
+};
 
 use super::config::DieConfig;
 use super::press::{self, PressSetup};

@@ -199,6 +199,10 @@ pub struct StageWall {
     pub cooling_s: f64,
 }
 
+fn one() -> usize {
+    1
+}
+
 /// The result of one sintering run.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SinterSummary {
@@ -207,6 +211,9 @@ pub struct SinterSummary {
     pub wall_s: f64,
     pub stage_wall_s: StageWall,
     pub threads: usize,
+    /// MPI ranks the steps were spread over (1: this process alone).
+    #[serde(default = "one")]
+    pub ranks: usize,
     pub d0b_m2_s: f64,
     pub q_j_mol: f64,
     pub t_start_k: f64,

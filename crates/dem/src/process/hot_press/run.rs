@@ -5,6 +5,7 @@
 
 use super::rows::{inner_of, measure_row, plot, CompactRows, CycleRows, SinterSummary, StageWall, Stop};
 use super::SinterSetup;
+use crate::engine::decomposed::{run_spread, Spread};
 use crate::engine::measure::Measurements;
 use crate::engine::walls::{Die, Punch, PunchControl, Schedule};
 use crate::engine::world::World;
@@ -14,6 +15,7 @@ use crate::process::quasi_static::AdaptiveStep;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 use sinterscale_core::io::{write_json, Table};
+use sinterscale_core::ranks::{Ranks, Single};
 use sinterscale_core::InputError;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -113,14 +115,30 @@ impl Pressed {
 
 /// Runs the whole process of one setup (not a sweep: see [`SinterSetup::runs`]).
 pub fn run(s: &SinterSetup, progress: &mut dyn FnMut(&str)) -> Result<SinterSummary, InputError> {
-    let p = press_stage(s, progress)?;
-    sinter_stage(s, p, progress)
+    run_on(s, &Single, progress)
+}
+
+/// [`run`] with its steps spread over `ranks` by domain decomposition
+/// ([`crate::engine::decomposed`]); every rank calls it alike. Every rank holds and measures the
+/// whole world between the chunks of steps, so every rank takes the same decisions (the mass
+/// scaling's cold steps, the adaptive step, the checks); rank 0 alone writes the outputs.
+pub fn run_on(s: &SinterSetup, ranks: &dyn Ranks, progress: &mut dyn FnMut(&str)) -> Result<SinterSummary, InputError> {
+    let p = press_stage_on(s, ranks, progress)?;
+    sinter_stage_on(s, p, ranks, progress)
 }
 
 /// Settling and cold pressing (at the initial temperature: Hertz–Mindlin), `press.csv` in OUT.
 pub fn press_stage(s: &SinterSetup, progress: &mut dyn FnMut(&str)) -> Result<Pressed, InputError> {
+    press_stage_on(s, &Single, progress)
+}
+
+/// [`press_stage`] spread over `ranks` (as [`run_on`]).
+pub fn press_stage_on(s: &SinterSetup, ranks: &dyn Ranks, progress: &mut dyn FnMut(&str)) -> Result<Pressed, InputError> {
+    let root = ranks.is_root();
     let dir = s.press.out_dir.clone();
-    std::fs::create_dir_all(&dir).map_err(|source| InputError::Write { path: dir.clone(), source })?;
+    if root {
+        std::fs::create_dir_all(&dir).map_err(|source| InputError::Write { path: dir.clone(), source })?;
+    }
     let press_csv = dir.join("press.csv");
     let mut stage_wall = StageWall::default();
     let mut w = build_world(s);
@@ -134,7 +152,7 @@ pub fn press_stage(s: &SinterSetup, progress: &mut dyn FnMut(&str)) -> Result<Pr
         let mut done = 0;
         while done < steps {
             let k = (steps - done).min(steps_to_next(w.step, [rows.interval()]));
-            w.run(k);
+            run_spread(w, k, ranks);
             done += k;
             if let Some(e) = unstable(s, w, "time.dt_s") {
                 return Err(e);
@@ -158,7 +176,9 @@ pub fn press_stage(s: &SinterSetup, progress: &mut dyn FnMut(&str)) -> Result<Pr
     w.compute_forces();
     progress(&format!("settled: bed top {settled_top:.4e} m; pressing {} steps at dt {:.3e} s", ps.press_steps, w.params.dt));
     stage_wall.press_s = run_steps(&mut w, ps.press_steps, &mut rows)?;
-    rows.table.write_csv(&press_csv)?;
+    if root {
+        rows.table.write_csv(&press_csv)?;
+    }
     let green = w.measure(Some(inner_of(s, &w)));
     if let Some(m) = crate::process::press::pressure_shortfall(ps.target_pressure, green.axial_stress_pa) {
         progress(&format!("warning: {m}"));
@@ -172,15 +192,27 @@ pub fn press_stage(s: &SinterSetup, progress: &mut dyn FnMut(&str)) -> Result<Pr
 
 /// The thermal cycle from a pressed compact (with `s.law`: the compact's law is replaced).
 pub fn sinter_stage(s: &SinterSetup, pressed: Pressed, progress: &mut dyn FnMut(&str)) -> Result<SinterSummary, InputError> {
+    sinter_stage_on(s, pressed, &Single, progress)
+}
+
+/// [`sinter_stage`] spread over `ranks` (as [`run_on`]; every rank passes the same compact).
+pub fn sinter_stage_on(
+    s: &SinterSetup,
+    pressed: Pressed,
+    ranks: &dyn Ranks,
+    progress: &mut dyn FnMut(&str),
+) -> Result<SinterSummary, InputError> {
     let Pressed { world: mut w, green, stage_wall, press_csv } = pressed;
     w.law = s.law.clone();
     let n = w.particles.len();
     let dir = s.press.out_dir.clone();
-    std::fs::create_dir_all(&dir).map_err(|source| InputError::Write { path: dir.clone(), source })?;
     // no interval: frames at the start of heating, the start of the hold and the end
     let vtk_steps = interval_steps(s, s.vtk_every_s);
     let mut frames = VtkFrames::new(FrameSet::new(&dir, w.time), vtk_steps, &[Boundary::HoldStart], frame_sintering);
-    frames.frame(&w)?;
+    if ranks.is_root() {
+        std::fs::create_dir_all(&dir).map_err(|source| InputError::Write { path: dir.clone(), source })?;
+        frames.frame(&w)?;
+    }
     // --- the sintering stage: mass scaling, servo on the heating clock ---
     // the stiffest springs: twice the largest normal one of the pressed compact, or the shear
     // spring 8 G* a of a full neck (a = r sin(Ψ/2)) between mean spheres
@@ -253,7 +285,7 @@ pub fn sinter_stage(s: &SinterSetup, pressed: Pressed, progress: &mut dyn FnMut(
         since_check: (0.0, 0),
         step_changes: 0,
     };
-    cycle(s, w, state, rows, frames, press_csv, progress)
+    cycle(s, w, state, rows, frames, press_csv, ranks, progress)
 }
 
 /// Where a thermal cycle stands: what the loop carries besides the world, stored with every
@@ -315,7 +347,8 @@ struct Profiles {
     wall_layer_m: f64,
 }
 
-fn write_profiles(w: &World<SinteringLaw>, dir: &std::path::Path) -> Result<Profiles, InputError> {
+/// The profiles of `w`, written into `dir` when given (rank 0's).
+fn write_profiles(w: &World<SinteringLaw>, dir: Option<&std::path::Path>) -> Result<Profiles, InputError> {
     let n = w.particles.len().max(1);
     let d_mean = 2.0 * w.particles.radius.iter().sum::<f64>() / n as f64;
     let bins = |l: f64| ((l / (2.0 * d_mean)).round() as usize).max(2);
@@ -330,7 +363,9 @@ fn write_profiles(w: &World<SinteringLaw>, dir: &std::path::Path) -> Result<Prof
                 t.push(vec![x + shift, rho]);
                 slot.push([x + shift, rho]);
             }
-            t.write_csv(&dir.join(format!("density-profile-{name}{suffix}.csv")))?;
+            if let Some(dir) = dir {
+                t.write_csv(&dir.join(format!("density-profile-{name}{suffix}.csv")))?;
+            }
         }
         Ok(out)
     };
@@ -359,6 +394,17 @@ fn interval_steps(s: &SinterSetup, seconds: f64) -> u64 {
 /// (`OUT/checkpoint.bin`, every `sinter.checkpoint_every_s`): the rows of `OUT/sinter.csv` up to
 /// the checkpoint are kept, and the result is bit for bit the uninterrupted run's.
 pub fn resume(s: &SinterSetup, checkpoint: &std::path::Path, progress: &mut dyn FnMut(&str)) -> Result<SinterSummary, InputError> {
+    resume_on(s, checkpoint, &Single, progress)
+}
+
+/// [`resume`] spread over `ranks` (as [`run_on`]): the checkpoint, one file of the whole world
+/// written by rank 0, resumes on any number of ranks.
+pub fn resume_on(
+    s: &SinterSetup,
+    checkpoint: &std::path::Path,
+    ranks: &dyn Ranks,
+    progress: &mut dyn FnMut(&str),
+) -> Result<SinterSummary, InputError> {
     let (mut w, extra, made_with) = crate::engine::checkpoint::load_with_config(checkpoint, s.law.clone())?;
     let bad = |m: String| InputError::File { file: checkpoint.to_path_buf(), message: m };
     sinterscale_core::checkpoint::Checkpoint::new("dem", 0, made_with, Vec::new())
@@ -402,10 +448,11 @@ pub fn resume(s: &SinterSetup, checkpoint: &std::path::Path, progress: &mut dyn 
     let mut frames = VtkFrames::new(series, vtk_steps, &[Boundary::HoldStart], frame_sintering);
     frames.series.adopt_existing(w.time);
     progress(&format!("resuming the cycle at t = {t_done:.0} s of {:.0} s", s.duration));
-    cycle(s, w, state, rows, frames, dir.join("press.csv"), progress)
+    cycle(s, w, state, rows, frames, dir.join("press.csv"), ranks, progress)
 }
 
 /// The thermal cycle's loop from `state` to the end, and the summary.
+#[allow(clippy::too_many_arguments)]
 fn cycle(
     s: &SinterSetup,
     mut w: World<SinteringLaw>,
@@ -413,8 +460,10 @@ fn cycle(
     mut rows: CycleRows,
     mut frames: VtkFrames<World<SinteringLaw>>,
     press_csv: PathBuf,
+    ranks: &dyn Ranks,
     progress: &mut dyn FnMut(&str),
 ) -> Result<SinterSummary, InputError> {
+    let root = ranks.is_root();
     let CycleState {
         heating_clock_origin_s: t_clock0,
         mut f_cur,
@@ -478,6 +527,9 @@ fn cycle(
         .adaptive
         .map_or(f64::INFINITY, |a| t_cross.max(s.temperature.first_time_at(a.from_k.max(s.law.params.t_start)).unwrap_or(f64::INFINITY)));
     rows.control_from_s = t_control;
+    // the steps spread over the ranks (one rank: the world itself); every change to the world
+    // between chunks goes through `spread.each`, and the whole world is gathered when read
+    let mut spread = Spread::new();
     while done < nsteps {
         let t = done as f64 * s.dt;
         let mut k = (nsteps - done).min(s.update_every).min(steps_to_next(done, [rows.interval(), frames.interval(), ck_steps]));
@@ -499,33 +551,40 @@ fn cycle(
         }
         if cold != cold_mode {
             let q = if cold { (m * m) as f64 } else { 1.0 / (m * m) as f64 };
-            w.particles.scale_mass(q);
-            w.params.mass_scale *= q;
-            w.params.dt = if cold { m as f64 * s.dt } else { s.dt };
-            if let Some(PunchControl::Force { mass, .. }) = w.die.punch.as_mut().map(|p| &mut p.control) {
-                *mass *= q;
-            }
+            spread.each(&mut w, |w| {
+                w.particles.scale_mass(q);
+                w.params.mass_scale *= q;
+                w.params.dt = if cold { m as f64 * s.dt } else { s.dt };
+                if let Some(PunchControl::Force { mass, .. }) = w.die.punch.as_mut().map(|p| &mut p.control) {
+                    *mass *= q;
+                }
+            });
             cold_mode = cold;
         }
         // temperature at the middle of the chunk, its rate, and the radii for it
         let tm = t + 0.5 * k as f64 * s.dt;
         let temp = s.temperature.eval(tm);
         let h = 1e-3 * s.dt.max(1e-9);
-        w.temperature = temp;
-        w.dtemperature_dt = (s.temperature.eval(tm + h) - s.temperature.eval(tm - h)) / (2.0 * h);
+        let rate = (s.temperature.eval(tm + h) - s.temperature.eval(tm - h)) / (2.0 * h);
+        spread.each(&mut w, |w| (w.temperature, w.dtemperature_dt) = (temp, rate));
         let f_new = expansion(temp);
         if f_new != f_cur {
             let q = f_new / f_cur;
-            w.expand(q);
-            // the pressure stays P(t): the force follows the (expanded) die area
-            if let Some(PunchControl::Force { force, .. }) = w.die.punch.as_mut().map(|p| &mut p.control) {
-                for pt in &mut force.points {
-                    pt.1 *= q * q;
+            let rebuild = (f_new - f_built).abs() * r_max > 0.05 * skin;
+            spread.each(&mut w, |w| {
+                w.expand(q);
+                // the pressure stays P(t): the force follows the (expanded) die area
+                if let Some(PunchControl::Force { force, .. }) = w.die.punch.as_mut().map(|p| &mut p.control) {
+                    for pt in &mut force.points {
+                        pt.1 *= q * q;
+                    }
                 }
-            }
+                if rebuild {
+                    w.invalidate();
+                }
+            });
             f_cur = f_new;
-            if (f_cur - f_built).abs() * r_max > 0.05 * skin {
-                w.invalidate();
+            if rebuild {
                 f_built = f_cur;
             }
         }
@@ -533,7 +592,7 @@ fn cycle(
         let t0 = Instant::now();
         // the adaptive step's substeps (never in the cold steps: it acts from T_start on)
         let sub = if cold { 1 } else { adaptive.as_ref().map_or(1, |a| 1u64 << a.level) };
-        w.run(if cold { k / m } else { k * sub });
+        spread.run(&mut w, if cold { k / m } else { k * sub }, ranks);
         let el = t0.elapsed().as_secs_f64();
         match stage {
             1 => stage_wall.heating_s += el,
@@ -553,18 +612,20 @@ fn cycle(
                 since_check.1 += k * sub;
                 if since_check.0 >= CHECK_EVERY_S * (1.0 - 1e-9) && since_check.1 >= 20 {
                     since_check = (0.0, 0);
-                    let m = w.measure(None);
-                    let (ke, ub) = (m.kinetic_energy_j / m.elastic_energy_j, m.unbalanced_force_ratio);
+                    let (kinetic, elastic, ub) = spread.quasi_static(&w, ranks);
+                    let ke = kinetic / elastic;
                     if let Some(q) = a.check(ke, ub) {
                         // Δt × q with the masses × q²: the step stays the same fraction of the
                         // stiffest contact's period; only the flow's inertia changes (∝ Δt²)
                         let q2 = q * q;
-                        w.particles.scale_mass(q2);
-                        w.params.mass_scale *= q2;
-                        w.params.dt *= q;
-                        if let Some(PunchControl::Force { mass, .. }) = w.die.punch.as_mut().map(|p| &mut p.control) {
-                            *mass *= q2;
-                        }
+                        spread.each(&mut w, |w| {
+                            w.particles.scale_mass(q2);
+                            w.params.mass_scale *= q2;
+                            w.params.dt *= q;
+                            if let Some(PunchControl::Force { mass, .. }) = w.die.punch.as_mut().map(|p| &mut p.control) {
+                                *mass *= q2;
+                            }
+                        });
                         step_changes += 1;
                         progress(&format!("t = {tn:.0} s: substep {:.3e} s (×{q}; kinetic/elastic {ke:.2e}, unbalanced {ub:.2e})", a.dt()));
                     }
@@ -581,12 +642,18 @@ fn cycle(
         if done == nsteps {
             boundaries.push(Boundary::PhaseEnd);
         }
+        // the whole world where it is read: rows, frames, checkpoints (the same steps on every rank)
+        if !boundaries.is_empty() || due(done, rows.interval()) || due(done, frames.interval()) || due(done, ck_steps) {
+            spread.sync(&mut w, ranks);
+        }
         rows.observe(&Stop { setup: s, world: &w, time_s: tn }, done, &boundaries)?;
         if let Some(e) = not_quasi_static(s, &w, &rows.checks, tn) {
             return Err(e);
         }
-        frames.observe(&w, done, &boundaries)?;
-        if due(done, ck_steps) {
+        if root {
+            frames.observe(&w, done, &boundaries)?;
+        }
+        if root && due(done, ck_steps) {
             // the rows first (see press::run): a resume cuts them back to its checkpoint
             rows.table.write_csv(&csv)?;
             let extra = at(done, f_cur, f_built, cold_mode, &rows, stage_wall, &adaptive, since_check, step_changes);
@@ -604,13 +671,17 @@ fn cycle(
         }
     }
     sinterscale_core::progress::finish("thermal cycle");
+    spread.sync(&mut w, ranks);
     let last = measure_row(s, &w, s.stage(s.duration), s.duration, h_start, None);
-    frames.finish(&w, done)?;
-    rows.table.write_csv(&csv)?;
-    let extra = at(done, f_cur, f_built, cold_mode, &rows, stage_wall, &adaptive, since_check, step_changes);
-    crate::engine::checkpoint::save(&ckpt, &w, &extra, s.press.config_hash)?;
-    let plots = plot(&rows.table, &dir, &s.press.title)?;
-    let profiles = write_profiles(&w, &dir)?;
+    let mut plots = Vec::new();
+    if root {
+        frames.finish(&w, done)?;
+        rows.table.write_csv(&csv)?;
+        let extra = at(done, f_cur, f_built, cold_mode, &rows, stage_wall, &adaptive, since_check, step_changes);
+        crate::engine::checkpoint::save(&ckpt, &w, &extra, s.press.config_hash)?;
+        plots = plot(&rows.table, &dir, &s.press.title)?;
+    }
+    let profiles = write_profiles(&w, root.then_some(dir.as_path()))?;
     let checks = rows.checks;
     let hold = checks.at_hold_start.unwrap_or(last.measure);
     let hold_end = checks.at_hold_end.unwrap_or(last.measure);
@@ -622,6 +693,7 @@ fn cycle(
         wall_s: wall,
         stage_wall_s: stage_wall,
         threads: rayon::current_num_threads(),
+        ranks: ranks.size(),
         d0b_m2_s: pm.d0_m2_s,
         q_j_mol: pm.q_j_mol,
         t_start_k: s.law.params.t_start,
@@ -668,7 +740,9 @@ fn cycle(
         checkpoint: ckpt,
         curve: super::density_curve(&rows.table),
     };
-    write_json(&dir.join("summary.json"), &summary)?;
+    if root {
+        write_json(&dir.join("summary.json"), &summary)?;
+    }
     Ok(summary)
 }
 
