@@ -15,13 +15,8 @@ CONFIG=${2:-$ROOT/examples/dem/sinter-paper-30mpa.toml}
 [[ $REPS =~ ^[1-9][0-9]*$ ]] || { echo "REPS: expected a positive integer, got '$REPS'" >&2; exit 2; }
 [ -f "$CONFIG" ] || { echo "error: $CONFIG: no such config" >&2; exit 2; }
 CONFIG=$(cd "$(dirname "$CONFIG")" && pwd)/$(basename "$CONFIG")
-(cd "$ROOT" && cargo build --release -p sinterscale-cli --features mpi >&2)
-S=$ROOT/target/release/sinter
-export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
-MPIRUN=(mpirun -np 2)
-mpirun --version 2>&1 | grep -q "Open MPI" && MPIRUN=(mpirun --oversubscribe -np 2)
-W=$(mktemp -d)
-trap 'rm -rf "$W"' EXIT
+# shellcheck source=scripts/mpi-bench-env.sh
+source "$ROOT/scripts/mpi-bench-env.sh"
 
 # run MODE REP: one hot pressing; prints "wall_s elapsed_s final_density"
 run() {

@@ -17,13 +17,8 @@ REPS=${1:-3}
 [[ $REPS =~ ^[1-9][0-9]*$ ]] || { echo "REPS: expected a positive integer, got '$REPS'" >&2; exit 2; }
 [ -f "$POT" ] || { echo "error: $POT is missing (set SINTERSCALE_SHARED)" >&2; exit 2; }
 export SINTERSCALE_SHARED=$SHARED
-(cd "$ROOT" && cargo build --release -p sinterscale-cli --features mpi >&2)
-S=$ROOT/target/release/sinter
-export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
-MPIRUN=(mpirun -np 2)
-mpirun --version 2>&1 | grep -q "Open MPI" && MPIRUN=(mpirun --oversubscribe -np 2)
-W=$(mktemp -d)
-trap 'rm -rf "$W"' EXIT
+# shellcheck source=scripts/mpi-bench-env.sh
+source "$ROOT/scripts/mpi-bench-env.sh"
 
 # run NAME MODE REP: one study in a fresh directory; prints the wall seconds
 run() {
