@@ -8,7 +8,7 @@
 mod common;
 
 use common::{add_servo, column};
-use sinterscale_dem::engine::domain::{halo_width, KeyedState, Slabs};
+use sinterscale_dem::engine::domain::{reach, KeyedState, Slabs};
 use sinterscale_dem::{HertzMindlin, World};
 
 /// A column of 300 spheres (a 60 µm die, about 50 µm tall: cut across its diameter) settled and
@@ -80,7 +80,7 @@ fn slab_worlds_give_their_spheres_the_forces_of_the_whole_world() {
     let states = base.states_by_id();
     let with_history = states.iter().filter(|k| k.state.xi.length() > 0.0).count();
     assert!(with_history > 150, "the test needs tangential histories: {with_history}");
-    let halo = halo_width(&whole);
+    let halo = reach(&whole);
     let punch_total: f64 = whole.wall_out.iter().map(|o| o.punch.z).sum();
     assert!(punch_total.abs() > 0.0, "the punch must touch the compact");
     for ranks in [2, 3] {
@@ -88,7 +88,7 @@ fn slab_worlds_give_their_spheres_the_forces_of_the_whole_world() {
         let mut owned_count = 0;
         let mut punch_sum = 0.0;
         for r in 0..ranks {
-            let (owned, ghosts) = slabs.members(r, &whole.particles.pos, halo);
+            let (owned, ghosts) = slabs.members(r, &whole.particles.pos, &whole.particles.radius, halo);
             assert!(!ghosts.is_empty(), "rank {r} of {ranks} has ghosts");
             owned_count += owned.len();
             let mut take = owned.clone();
@@ -107,7 +107,7 @@ fn slab_worlds_give_their_spheres_the_forces_of_the_whole_world() {
     }
     // the test can fail: without ghosts the spheres at the cut lose their partners
     let slabs = Slabs::even(&whole.particles.pos, 2);
-    let (owned, _) = slabs.members(0, &whole.particles.pos, halo);
+    let (owned, _) = slabs.members(0, &whole.particles.pos, &whole.particles.radius, halo);
     let mut alone = base.sub_world(&owned, &states);
     alone.compute_forces();
     let ids: Vec<u32> = owned.iter().map(|&i| whole.particles.id[i]).collect();
@@ -118,7 +118,7 @@ fn slab_worlds_give_their_spheres_the_forces_of_the_whole_world() {
 fn a_sphere_that_changes_owner_keeps_its_contact_history() {
     let (base, whole) = pressed_and_evaluated();
     let states = base.states_by_id();
-    let halo = halo_width(&whole);
+    let halo = reach(&whole);
     let slabs = Slabs::even(&whole.particles.pos, 2);
     let cut = slabs.cuts[0];
     let along = |x: glam::DVec3| x.to_array()[slabs.axis];
@@ -135,7 +135,7 @@ fn a_sphere_that_changes_owner_keeps_its_contact_history() {
     // before: each rank's world from the whole world's states; rank 1 sees the mover as a ghost
     let worlds: Vec<(Vec<usize>, World<HertzMindlin>)> = (0..2)
         .map(|r| {
-            let (owned, ghosts) = slabs.members(r, pos, halo);
+            let (owned, ghosts) = slabs.members(r, pos, &base.particles.radius, halo);
             let mut take = owned.clone();
             take.extend(&ghosts);
             (owned, base.sub_world(&take, &states))
@@ -151,7 +151,7 @@ fn a_sphere_that_changes_owner_keeps_its_contact_history() {
     sent.extend(worlds[1].1.states_by_id().into_iter().filter(|k| !k.ids.contains(&mover_id)));
     sent.sort_unstable_by_key(|k| k.ids);
     sent.dedup_by_key(|k| k.ids);
-    let (owned1, ghosts1) = moved.members(1, pos, halo);
+    let (owned1, ghosts1) = moved.members(1, pos, &base.particles.radius, halo);
     assert!(owned1.contains(&mover));
     let mut take = owned1.clone();
     take.extend(&ghosts1);

@@ -194,19 +194,6 @@ impl<L: ContactLaw + Clone> Spread<L> {
     }
 }
 
-/// Whether a sphere at `x` of radius `r` is rank `d`'s: its owner (every sphere has one, a
-/// sphere gone non-finite too, so that nothing is lost and the process's check finds it), or
-/// within `reach + r` of d's slab.
-fn member(slabs: &Slabs, reach: f64, d: usize, x: DVec3, r: f64) -> bool {
-    if slabs.owner(x) == d {
-        return true;
-    }
-    let c = x.to_array()[slabs.axis];
-    let lo = if d == 0 { f64::NEG_INFINITY } else { slabs.cuts[d - 1] };
-    let hi = slabs.cuts.get(d).copied().unwrap_or(f64::INFINITY);
-    c >= lo - (reach + r) && c < hi + (reach + r)
-}
-
 /// One rank's share: its world (owned spheres and ghosts), and who is whose.
 struct RankWorld<L: ContactLaw> {
     w: World<L>,
@@ -236,10 +223,10 @@ const MOTION_WORDS: usize = 15;
 impl<L: ContactLaw + Clone> RankWorld<L> {
     fn take(whole: &World<L>, ranks: &dyn Ranks) -> Self {
         let slabs = Slabs::even(&whole.particles.pos, ranks.size());
-        let reach = whole.particles.r_max() + whole.law.max_gap() + whole.params.skin;
+        let reach = crate::engine::domain::reach(whole);
         let p = &whole.particles;
         let me = ranks.rank();
-        let mut take: Vec<usize> = (0..p.len()).filter(|&i| member(&slabs, reach, me, p.pos[i], p.radius[i])).collect();
+        let mut take: Vec<usize> = (0..p.len()).filter(|&i| slabs.holds(me, reach, p.pos[i], p.radius[i])).collect();
         // by id, as after a migration
         take.sort_unstable_by_key(|&i| whole.particles.id[i]);
         let mut w = whole.sub_world(&take, &whole.states_by_id());
@@ -310,7 +297,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
 
     /// Whether sphere i is rank `d`'s: owned, or a ghost there.
     fn member(&self, d: usize, i: usize) -> bool {
-        member(&self.slabs, self.reach, d, self.w.particles.pos[i], self.w.particles.radius[i])
+        self.slabs.holds(d, self.reach, self.w.particles.pos[i], self.w.particles.radius[i])
     }
 
     /// Owners and the forward lists, after a rebuild (positions as at the rebuild).
@@ -643,13 +630,8 @@ impl<L: ContactLaw> World<L> {
                 touching: o[10] as u8,
             });
         }
-        let n = p.len();
-        let index_of = |id: u32| p.id.binary_search(&id).ok().map(|k| k as u32);
-        let carry: Vec<([u32; 2], L::State)> =
-            states.iter().filter_map(|k| Some(([index_of(k.ids[0])?, index_of(k.ids[1])?], k.state))).collect();
-        let pairs: Vec<[u32; 2]> = carry.iter().map(|e| e.0).collect();
-        self.lost_states += self.contacts.install(n, pairs, &carry) as u64;
         self.particles = p;
+        self.lost_states += self.install_keyed(states) as u64;
         self.wall_state = wall_state;
         self.wall_out = wall_out;
         self.ref_pos = self.particles.pos.clone();

@@ -66,17 +66,26 @@ impl Slabs {
         self.cuts.partition_point(|&cut| cut <= c)
     }
 
-    /// Rank `rank`'s spheres (indices into `pos`, increasing) and its ghosts: the others' within
-    /// `halo` of its slab.
-    pub fn members(&self, rank: usize, pos: &[DVec3], halo: f64) -> (Vec<usize>, Vec<usize>) {
-        let lo = if rank == 0 { f64::NEG_INFINITY } else { self.cuts[rank - 1] };
-        let hi = self.cuts.get(rank).copied().unwrap_or(f64::INFINITY);
+    /// Whether a sphere at `x` of radius `r` is rank `d`'s: its owner (every sphere has one, a
+    /// sphere gone non-finite too, so that nothing is lost), or within `reach + r` of d's slab,
+    /// where `reach` ([`reach`]) covers every sphere d's own may be listed with.
+    pub fn holds(&self, d: usize, reach: f64, x: DVec3, r: f64) -> bool {
+        if self.owner(x) == d {
+            return true;
+        }
+        let c = x.to_array()[self.axis];
+        let lo = if d == 0 { f64::NEG_INFINITY } else { self.cuts[d - 1] };
+        let hi = self.cuts.get(d).copied().unwrap_or(f64::INFINITY);
+        c >= lo - (reach + r) && c < hi + (reach + r)
+    }
+
+    /// Rank `rank`'s spheres (indices, increasing) and its ghosts ([`Slabs::holds`]).
+    pub fn members(&self, rank: usize, pos: &[DVec3], radius: &[f64], reach: f64) -> (Vec<usize>, Vec<usize>) {
         let (mut owned, mut ghosts) = (Vec::new(), Vec::new());
-        for (i, x) in pos.iter().enumerate() {
-            let c = x.to_array()[self.axis];
+        for (i, (x, &r)) in pos.iter().zip(radius).enumerate() {
             if self.owner(*x) == rank {
                 owned.push(i);
-            } else if c >= lo - halo && c < hi + halo {
+            } else if self.holds(rank, reach, *x, r) {
                 ghosts.push(i);
             }
         }
@@ -84,10 +93,11 @@ impl Slabs {
     }
 }
 
-/// The halo a rank needs: every pair one of its spheres may be listed with (centre distance below
-/// r_i + r_j + gap + skin).
-pub fn halo_width<L: ContactLaw>(w: &World<L>) -> f64 {
-    2.0 * w.particles.r_max() + w.law.max_gap() + w.params.skin
+/// How far beyond its slab, plus its own radius r, a sphere is a ghost of the slab: r_max + the
+/// law's gap + the skin, so that every pair one of the slab's spheres may be listed with until
+/// the next rebuild (centre distance below r_i + r_j + gap + skin) is there.
+pub fn reach<L: ContactLaw>(w: &World<L>) -> f64 {
+    w.particles.r_max() + w.law.max_gap() + w.params.skin
 }
 
 impl<L: ContactLaw + Clone> World<L> {
@@ -120,7 +130,6 @@ impl<L: ContactLaw + Clone> World<L> {
     pub fn sub_world(&self, take: &[usize], states: &[KeyedState<L::State>]) -> World<L> {
         assert!(self.cell.is_none(), "periodic worlds are not decomposed");
         let particles = self.particles.select(take);
-        let n = particles.len();
         // the masses are copied as integrated: no second scaling
         let mut w =
             World::new(particles, self.die.clone(), self.law.clone(), crate::WorldParams { mass_scale: 1.0, ..self.params.clone() });
@@ -132,8 +141,19 @@ impl<L: ContactLaw + Clone> World<L> {
         for (k, &i) in take.iter().enumerate() {
             w.wall_state[N_WALLS * k..N_WALLS * (k + 1)].copy_from_slice(&self.wall_state[N_WALLS * i..N_WALLS * (i + 1)]);
         }
-        // the states whose two spheres are both here, on local indices
-        let mut local: Vec<(u32, u32)> = w.particles.id.iter().enumerate().map(|(k, &id)| (id, k as u32)).collect();
+        // installed as the current list; the first rebuild carries them into the real one
+        w.install_keyed(states);
+        w
+    }
+}
+
+impl<L: ContactLaw> World<L> {
+    /// Installs the contact states `states` (keyed by ids) whose two spheres are both here as the
+    /// current pair list, on local indices, each seen from its lower index (mirrored where the
+    /// lower id is the higher index). Returns the states that found no pair (0: every kept state
+    /// makes its own pair).
+    pub(crate) fn install_keyed(&mut self, states: &[KeyedState<L::State>]) -> usize {
+        let mut local: Vec<(u32, u32)> = self.particles.id.iter().enumerate().map(|(k, &id)| (id, k as u32)).collect();
         local.sort_unstable();
         let index_of = |id: u32| local.binary_search_by_key(&id, |e| e.0).ok().map(|k| local[k].1);
         let mut carry: Vec<([u32; 2], L::State)> = states
@@ -145,8 +165,6 @@ impl<L: ContactLaw + Clone> World<L> {
             .collect();
         carry.sort_unstable_by_key(|e| e.0);
         let pairs: Vec<[u32; 2]> = carry.iter().map(|e| e.0).collect();
-        // installed as the current list; the first rebuild carries them into the real one
-        w.contacts.install(n, pairs, &carry);
-        w
+        self.contacts.install(self.particles.len(), pairs, &carry)
     }
 }
