@@ -88,12 +88,25 @@ fn all_alike(worlds: &[World<HertzMindlin>]) -> bool {
 
 /// On 2 and 3 ranks the pressed column's step is the whole world's: after one step the forces
 /// agree to round-off (the pair sums run in another order: measured 2e-15 of the largest force),
-/// after 1,000 steps to 1e-8 (measured 1.3e-10; a granular assembly amplifies round-off: a
-/// one-ulp shift of one centre grows to 2e-10 over the same steps, tests below), and the punch
-/// (servo-controlled from the force summed over the ranks) stands where the whole world's does.
+/// after 1,000 steps to 1e-8 (measured 1.3e-10), and the punch (servo-controlled from the force
+/// summed over the ranks) stands where the whole world's does. A granular assembly amplifies
+/// round-off: the control, a one-ulp shift of one centre on one rank, grows to 2e-10 over the
+/// same 1,000 steps; the layouts' differences must stay within 100 times it (they are of its size:
+/// a layout is a perturbation at round-off). The test prints both.
 #[test]
 fn the_ghosts_give_every_rank_the_whole_worlds_step() {
     let base = pressed();
+    let control = {
+        let (mut serial, mut shifted) = (copy(&base), copy(&base));
+        let x = &mut shifted.particles.pos[17].x;
+        *x = f64::from_bits(x.to_bits() + 1);
+        serial.run(1000);
+        shifted.run(1000);
+        let (dx, df) = differences(&serial, &shifted);
+        println!("one-ulp control, 1000 steps: force {df:.2e} of the largest, position {dx:.2e} m");
+        assert!(df > 0.0, "the control moves");
+        df
+    };
     for (steps, tol) in [(1u64, 1e-12), (1000, 1e-8)] {
         let mut serial = copy(&base);
         serial.run(steps);
@@ -104,7 +117,11 @@ fn the_ghosts_give_every_rank_the_whole_worlds_step() {
             assert_eq!(w.particles.len(), serial.particles.len());
             assert_eq!((w.step, w.time), (serial.step, serial.time));
             let (dx, df) = differences(&serial, w);
+            println!("{size} ranks, {steps} steps: force {df:.2e} of the largest, position {dx:.2e} m");
             assert!(df < tol && dx < tol * 4e-6, "{size} ranks, {steps} steps: force {df:e}, position {dx:e} m");
+            if steps == 1000 {
+                assert!(df < 100.0 * control, "{size} ranks: {df:e} against the one-ulp control's {control:e}");
+            }
             let (p, q) = (serial.die.punch.as_ref().unwrap(), w.die.punch.as_ref().unwrap());
             assert!(((p.force - q.force) / p.force).abs() < tol && (p.z - q.z).abs() < tol * 4e-6, "punch {:?} against {:?}", q, p);
             assert_eq!(stats[0].lost_states, 0);
