@@ -51,21 +51,49 @@ impl Ranks for WorldRanks {
         let recv_counts: Vec<Count> = sizes.iter().map(|&n| n as Count).collect();
         alltoallv(&SimpleCommunicator::world(), out, send_counts, recv_counts)
     }
+    fn exchange_into(&self, send: &[f64], send_counts: &[usize], recv: &mut Vec<f64>, recv_counts: &[usize]) {
+        assert_eq!(send_counts.len(), self.size, "one message per rank");
+        let counts = |c: &[usize]| -> Vec<Count> { c.iter().map(|&n| n as Count).collect() };
+        let (sc, rc) = (counts(send_counts), counts(recv_counts));
+        let (sd, rd) = (displacements(&sc), displacements(&rc));
+        recv.clear();
+        recv.resize(recv_counts.iter().sum(), 0.0);
+        let sp = Partition::new(send, &sc[..], &sd[..]);
+        let mut rp = PartitionMut::new(&mut recv[..], &rc[..], &rd[..]);
+        SimpleCommunicator::world().all_to_all_varcount_into(&sp, &mut rp);
+    }
+    fn gather_all(&self, mine: &[f64]) -> Vec<Vec<f64>> {
+        // the counts (MPI_Allgather), then the words once each (MPI_Allgatherv)
+        let world = SimpleCommunicator::world();
+        let n = mine.len() as Count;
+        let mut counts: Vec<Count> = vec![0; self.size];
+        world.all_gather_into(&n, &mut counts[..]);
+        let displs = displacements(&counts);
+        let mut all = vec![0.0f64; counts.iter().map(|&c| c as usize).sum()];
+        {
+            let mut rp = PartitionMut::new(&mut all[..], &counts[..], &displs[..]);
+            world.all_gather_varcount_into(mine, &mut rp);
+        }
+        displs.iter().zip(&counts).map(|(&d, &c)| all[d as usize..(d + c) as usize].to_vec()).collect()
+    }
+}
+
+/// Where each rank's words start in a buffer of messages back to back.
+fn displacements(counts: &[Count]) -> Vec<Count> {
+    counts
+        .iter()
+        .scan(0, |acc, &n| {
+            let d = *acc;
+            *acc += n;
+            Some(d)
+        })
+        .collect()
 }
 
 /// One MPI_Alltoallv of the messages `out` (`send_counts` words each), `recv_counts` words from
 /// each rank.
 fn alltoallv(world: &SimpleCommunicator, out: Vec<Vec<f64>>, send_counts: Vec<Count>, recv_counts: Vec<Count>) -> Vec<Vec<f64>> {
-    let displs = |c: &[Count]| -> Vec<Count> {
-        c.iter()
-            .scan(0, |acc, &n| {
-                let d = *acc;
-                *acc += n;
-                Some(d)
-            })
-            .collect()
-    };
-    let (send_displs, recv_displs) = (displs(&send_counts), displs(&recv_counts));
+    let (send_displs, recv_displs) = (displacements(&send_counts), displacements(&recv_counts));
     let send: Vec<f64> = out.concat();
     let mut recv = vec![0.0f64; recv_counts.iter().map(|&c| c as usize).sum()];
     {

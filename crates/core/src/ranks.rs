@@ -38,6 +38,28 @@ pub trait Ranks: Send + Sync {
         back
     }
 
+    /// [`Ranks::exchange_sized`] on the caller's buffers, kept from call to call (a decomposed
+    /// run's forward message at every step): `send` holds the words to each rank back to back,
+    /// `send_counts[r]` of them for rank r; `recv` gets, back to back, the `recv_counts[r]` words
+    /// from each rank r.
+    fn exchange_into(&self, send: &[f64], send_counts: &[usize], recv: &mut Vec<f64>, recv_counts: &[usize]) {
+        let mut out = Vec::with_capacity(send_counts.len());
+        let mut at = 0;
+        for &n in send_counts {
+            out.push(send[at..at + n].to_vec());
+            at += n;
+        }
+        recv.clear();
+        for m in self.exchange_sized(out, recv_counts) {
+            recv.extend_from_slice(&m);
+        }
+    }
+
+    /// Collective: every rank's `mine`, in rank order, on every rank (an all-gather).
+    fn gather_all(&self, mine: &[f64]) -> Vec<Vec<f64>> {
+        self.exchange(vec![mine.to_vec(); self.size()])
+    }
+
     /// Collective: the sum of every rank's `x`, added in rank order (the same on every rank, for
     /// a given number of ranks).
     fn sum(&self, x: f64) -> f64 {
@@ -59,7 +81,7 @@ pub trait Ranks: Send + Sync {
             b[..c.len()].copy_from_slice(c);
             f64::from(u32::from_le_bytes(b))
         }));
-        self.exchange(vec![words; self.size()])
+        self.gather_all(&words)
             .into_iter()
             .map(|w| {
                 let n = w.first().map_or(0, |&n| n as usize);

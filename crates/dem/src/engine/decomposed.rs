@@ -167,7 +167,7 @@ impl<L: ContactLaw + Clone> Spread<L> {
         };
         let mine = r.w.quasi_static_sums(|i| r.owned[i], lower_owned).to_words();
         let mut q = QuasiStaticSums::default();
-        for m in ranks.exchange(vec![mine; ranks.size()]) {
+        for m in ranks.gather_all(&mine) {
             q.add_words(&m);
         }
         q.indicators(w.particles.len())
@@ -212,6 +212,17 @@ struct RankWorld<L: ContactLaw> {
     /// A rebuild is due at the next step: an owner's sphere drifted beyond the list's trigger (any
     /// rank's, from the last forward message).
     rebuild_due: bool,
+    /// The forward message's buffers, kept from step to step.
+    forward_buffers: ForwardBuffers,
+}
+
+/// The words of a forward message to every rank and from every rank, back to back.
+#[derive(Default)]
+struct ForwardBuffers {
+    send: Vec<f64>,
+    send_counts: Vec<usize>,
+    recv: Vec<f64>,
+    recv_counts: Vec<usize>,
 }
 
 /// Words of a sphere's kinematics in the forward communication (position, velocity, angular
@@ -243,6 +254,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             rebuilds: 0,
             migrations: 0,
             rebuild_due: false,
+            forward_buffers: ForwardBuffers::default(),
         };
         r.w.rebuild();
         r.rebuilds = 1;
@@ -364,29 +376,30 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
     fn forward(&mut self, ranks: &dyn Ranks, x: f64, far: bool) -> (f64, bool) {
         let words = KINEMATIC_WORDS;
         let p = &self.w.particles;
-        let out: Vec<Vec<f64>> = self
-            .send
-            .iter()
-            .map(|list| {
-                let mut m = Vec::with_capacity(2 + words * list.len());
-                m.push(x);
-                m.push(f64::from(u8::from(far)));
-                for &i in list {
-                    let i = i as usize;
-                    for v in [p.pos[i], p.vel[i], p.omega[i]] {
-                        m.extend_from_slice(&v.to_array());
-                    }
+        let f = &mut self.forward_buffers;
+        f.send.clear();
+        f.send_counts.clear();
+        for list in &self.send {
+            f.send.extend_from_slice(&[x, f64::from(u8::from(far))]);
+            for &i in list {
+                let i = i as usize;
+                for v in [p.pos[i], p.vel[i], p.omega[i]] {
+                    f.send.extend_from_slice(&v.to_array());
                 }
-                m
-            })
-            .collect();
-        let sizes: Vec<usize> = self.recv.iter().map(|l| 2 + words * l.len()).collect();
+            }
+            f.send_counts.push(2 + words * list.len());
+        }
+        f.recv_counts.clear();
+        f.recv_counts.extend(self.recv.iter().map(|l| 2 + words * l.len()));
         let t = Instant::now();
-        let back = ranks.exchange_sized(out, &sizes);
+        ranks.exchange_into(&f.send, &f.send_counts, &mut f.recv, &f.recv_counts);
         self.w.times.exchange += t.elapsed();
         let (mut total, mut any) = (0.0, false);
         let p = &mut self.w.particles;
-        for (list, m) in self.recv.iter().zip(&back) {
+        let mut at = 0;
+        for (list, &n) in self.recv.iter().zip(&f.recv_counts) {
+            let m = &f.recv[at..at + n];
+            at += n;
             total += m[0];
             any |= m[1] != 0.0;
             for (k, &i) in list.iter().enumerate() {
@@ -519,7 +532,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             m.push(o.h);
             m.push(c.live[k] as f64);
         }
-        let back = ranks.exchange(vec![m; ranks.size()]);
+        let back = ranks.gather_all(&m);
         let words = sphere_words::<L::State>();
         let mut records: Vec<&[f64]> = Vec::new();
         let mut pairs: Vec<(KeyedState<L::State>, PairOut, u8)> = Vec::new();

@@ -580,7 +580,7 @@ pub fn calibrate_specimens(
         })();
         meet(ranks, "the calibration's DEM runs", mine.as_ref().map(|_| ()).map_err(Clone::clone), |m| m)?;
         let mut got: Vec<Option<Curve>> = vec![None; trials.len()];
-        for m in ranks.exchange(vec![mine?; ranks.size()]) {
+        for m in ranks.gather_all(&mine?) {
             let mut rest = &m[..];
             while rest.len() >= 2 {
                 let (j, n) = (rest[0] as usize, rest[1] as usize);
