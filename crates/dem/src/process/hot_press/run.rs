@@ -119,9 +119,11 @@ pub fn run(s: &SinterSetup, progress: &mut dyn FnMut(&str)) -> Result<SinterSumm
 }
 
 /// [`run`] with its steps spread over `ranks` by domain decomposition
-/// ([`crate::engine::decomposed`]); every rank calls it alike. Every rank holds and measures the
-/// whole world between the chunks of steps, so every rank takes the same decisions (the mass
-/// scaling's cold steps, the adaptive step, the checks); rank 0 alone writes the outputs.
+/// ([`crate::engine::decomposed`]); every rank calls it alike. The cold pressing gathers the
+/// whole world at every row; the thermal cycle keeps its decomposition across chunks
+/// ([`Spread`]) and gathers where the world is read (rows, frames, checkpoints), so every rank
+/// takes the same decisions (the mass scaling's cold steps, the adaptive step from checks summed
+/// over the ranks); rank 0 alone writes the outputs.
 pub fn run_on(s: &SinterSetup, ranks: &dyn Ranks, progress: &mut dyn FnMut(&str)) -> Result<SinterSummary, InputError> {
     let p = press_stage_on(s, ranks, progress)?;
     sinter_stage_on(s, p, ranks, progress)
