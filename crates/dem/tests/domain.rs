@@ -143,7 +143,7 @@ fn a_sphere_that_changes_owner_keeps_its_contact_history() {
         .collect();
     // the cut moves below the mover: rank 1 owns it now. Rank 1's states of the mover's pairs
     // with rank 0's spheres are not its own to trust; the mover's states come from rank 0.
-    let moved = Slabs { axis: slabs.axis, cuts: vec![along(pos[mover]) - 1e-9] };
+    let moved = Slabs { axis: slabs.axis, cuts: vec![along(pos[mover]) - 1e-9], period: None };
     assert_eq!(moved.owner(pos[mover]), 1);
     let from_rank0 = worlds[0].1.states_by_id();
     let mut sent: Vec<KeyedState<_>> = from_rank0.iter().filter(|k| k.ids.contains(&mover_id)).copied().collect();

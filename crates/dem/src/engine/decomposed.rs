@@ -1,5 +1,5 @@
-//! A die world's steps spread over ranks by spatial domain decomposition (issue 19; the plan is
-//! in docs/mpi.md, "Domain decomposition").
+//! A world's steps, a die's or a periodic cell's, spread over ranks by spatial domain
+//! decomposition (issue 19; the plan is in docs/mpi.md, "Domain decomposition").
 //!
 //! [`run_spread`] advances a whole world, which every rank holds (the same input read by every
 //! rank), by `nsteps` steps:
@@ -16,7 +16,13 @@
 //!    velocities and angular velocities, the rank's share of the punch force (summed over the
 //!    ranks in rank order), and whether one of its spheres drifted far enough for a rebuild
 //!    (only owners watch: a ghost's reference position is NaN);
-//! 3. at the end, every rank gathers every rank's owned spheres and the contact states and pair
+//! 3. a periodic cell (the RVE's box) is cut along its longest edge, the first and last slabs
+//!    neighbours across the box's face ([`Slabs::even_periodic`]); each rank world holds the whole
+//!    box, and moves it alike from the stress summed over the ranks in the forward message (each
+//!    pair's virial counted by the rank that owns its lower id); the cuts scale with the box's
+//!    strain, and the box's strain asks every rank for a rebuild at the same step (the list's
+//!    reach is the largest over the ranks);
+//! 4. at the end, every rank gathers every rank's owned spheres and the contact states and pair
 //!    results of the pairs each owns, into the whole world again (sorted by id).
 //!
 //! So a process that measures and writes between calls (rows, frames, checkpoints) works on a
@@ -55,8 +61,8 @@ pub struct SpreadStats {
 }
 
 /// Advances the whole world `w` (the same on every rank) by `nsteps` steps spread over `ranks`;
-/// afterwards every rank holds the same whole world again. One rank: `w.run(nsteps)`. A die world
-/// only; every rank must call it with the same world and `nsteps`.
+/// afterwards every rank holds the same whole world again. One rank: `w.run(nsteps)`. Every rank
+/// must call it with the same world and `nsteps`.
 pub fn run_spread<L: ContactLaw + Clone>(w: &mut World<L>, nsteps: u64, ranks: &dyn Ranks) -> SpreadStats {
     let mut spread = Spread::new();
     let stats = spread.run(w, nsteps, ranks);
@@ -71,8 +77,8 @@ pub fn run_spread<L: ContactLaw + Clone>(w: &mut World<L>, nsteps: u64, ranks: &
 /// `Spread` takes them once and gathers on request ([`Spread::sync`]).
 ///
 /// Between [`Spread::run`] and [`Spread::sync`] the whole world's spheres and contacts are stale;
-/// its clock, die and punch (so its relative density and punch force), its rebuild and lost-state
-/// counts are current. A change to the world between chunks must go through [`Spread::each`],
+/// its clock, die and punch (so a die's relative density and punch force), its periodic box, its
+/// rebuild and lost-state counts are current. A change to the world between chunks must go through [`Spread::each`],
 /// which makes it on the whole world and on this rank's alike (elementwise changes: masses, the
 /// step, the temperature, the expansion, a rebuild asked for). At every sync the cuts are placed
 /// again by counts when a rank holds over 5 % more spheres than the mean (the compact shrinks
@@ -113,7 +119,6 @@ impl<L: ContactLaw + Clone> Spread<L> {
             w.run(nsteps);
             return SpreadStats { rebuilds: w.rebuilds - r0, migrations: 0, lost_states: w.lost_states - l0, ghosts: 0 };
         }
-        assert!(w.cell.is_none(), "periodic worlds are not decomposed");
         let mut rank = match self.rank.take() {
             None => {
                 if !w.flags().0 {
@@ -140,6 +145,7 @@ impl<L: ContactLaw + Clone> Spread<L> {
         w.rebuilds += stats.rebuilds;
         w.lost_states += stats.lost_states;
         (w.die, w.time, w.step) = (rank.w.die.clone(), rank.w.time, rank.w.step);
+        w.cell.clone_from(&rank.w.cell);
         let p = &rank.w.particles;
         let bad = (0..p.len()).any(|i| rank.owned[i] && !(p.pos[i].is_finite() && p.vel[i].is_finite()));
         self.rank = Some(rank);
@@ -189,8 +195,17 @@ impl<L: ContactLaw + Clone> Spread<L> {
         };
         let mean = w.particles.len() as f64 / counts.len() as f64;
         if counts.iter().any(|&c| c as f64 > 1.05 * mean) {
-            self.recut = Some(Slabs::even(&w.particles.pos, ranks.size()));
+            self.recut = Some(slabs_for(w, ranks.size()));
         }
+    }
+}
+
+/// Even slabs of a world: by the centres' quantiles along the longest span (a die), or along
+/// the longest edge of the box (a periodic world).
+fn slabs_for<L: ContactLaw>(w: &World<L>, ranks: usize) -> Slabs {
+    match w.cell.as_ref() {
+        Some(c) => Slabs::even_periodic(&w.particles.pos, c.lengths, ranks),
+        None => Slabs::even(&w.particles.pos, ranks),
     }
 }
 
@@ -207,6 +222,9 @@ struct RankWorld<L: ContactLaw> {
     send: Vec<Vec<u32>>,
     /// `recv[r]`: local indices of the ghosts rank r owns, by increasing id.
     recv: Vec<Vec<u32>>,
+    /// By pair: the lower id's sphere is owned here, so the pair's virial is this rank's share of
+    /// the box's stress (a periodic world; each pair counted on one rank).
+    counted: Vec<bool>,
     rebuilds: u64,
     migrations: u64,
     /// A rebuild is due at the next step: an owner's sphere drifted beyond the list's trigger (any
@@ -225,6 +243,12 @@ struct ForwardBuffers {
     recv_counts: Vec<usize>,
 }
 
+/// Words at the head of every forward message: whether a rebuild is due, then the rank's sums
+/// (the punch's reaction, the box's virial xx, yy, zz, xy, xz, yz).
+const HEADER_WORDS: usize = 8;
+/// The sums of a forward message's head.
+type Sums = [f64; HEADER_WORDS - 1];
+
 /// Words of a sphere's kinematics in the forward communication (position, velocity, angular
 /// velocity).
 const KINEMATIC_WORDS: usize = 9;
@@ -233,7 +257,7 @@ const MOTION_WORDS: usize = 15;
 
 impl<L: ContactLaw + Clone> RankWorld<L> {
     fn take(whole: &World<L>, ranks: &dyn Ranks) -> Self {
-        let slabs = Slabs::even(&whole.particles.pos, ranks.size());
+        let slabs = slabs_for(whole, ranks.size());
         let reach = crate::engine::domain::reach(whole);
         let p = &whole.particles;
         let me = ranks.rank();
@@ -251,16 +275,13 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             owned: Vec::new(),
             send: Vec::new(),
             recv: Vec::new(),
+            counted: Vec::new(),
             rebuilds: 0,
             migrations: 0,
             rebuild_due: false,
             forward_buffers: ForwardBuffers::default(),
         };
-        r.w.rebuild();
-        r.rebuilds = 1;
-        r.index(ranks);
-        r.drop_ghost_pairs();
-        r.blind_ghosts();
+        r.relist(ranks);
         // the forces are the whole world's (copied with the spheres): the first half-kick and
         // drift, as `World::run` starts (a ghost moves as its owner moves it)
         r.w.set_flags(true, false);
@@ -282,6 +303,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         if let Some(s) = recut {
             self.slabs = s;
         }
+        self.follow_box();
         if rebuild || moved || (!valid && self.rebuild_due) {
             let t = Instant::now();
             self.migrate(ranks);
@@ -294,17 +316,20 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             // forces with the spheres)
             self.w.set_flags(false, false);
             self.w.compute_forces();
-            let mine: f64 = (0..self.owned.len()).filter(|&i| self.owned[i]).map(|i| self.w.wall_out[i].punch.z).sum();
-            let total = ranks.sum(mine);
-            if let Some(p) = self.w.die.punch.as_mut() {
-                p.force = -total;
+            let mine = self.sums();
+            let mut total: Sums = [0.0; HEADER_WORDS - 1];
+            for m in ranks.gather_all(&mine) {
+                for (t, v) in total.iter_mut().zip(m) {
+                    *t += v;
+                }
             }
+            self.apply(total);
         }
         let t = Instant::now();
         self.w.first_kick_drift();
         self.w.times.integrate += t.elapsed();
         let far = self.w.flags().1;
-        self.rebuild_due = self.forward(ranks, 0.0, far).1 || self.rebuild_due;
+        self.rebuild_due = self.forward(ranks, None, far).1 || self.rebuild_due;
     }
 
     /// Whether sphere i is rank `d`'s: owned, or a ghost there.
@@ -340,9 +365,16 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
     fn step(&mut self, ranks: &dyn Ranks, continue_step: bool) {
         // whether any sphere drifted far enough: its owner found it and said so in the last
         // forward message (the ghosts' reference positions are NaN, so only owners find any)
-        let need = std::mem::take(&mut self.rebuild_due);
+        let mut need = std::mem::take(&mut self.rebuild_due);
         let t1 = Instant::now();
         self.w.advance_punch();
+        if self.w.cell.is_some() {
+            // the box moves alike on every rank (the same stress, summed over the ranks), and
+            // its strain asks for a rebuild alike (the same list reach)
+            self.w.advance_cell();
+            self.follow_box();
+            need |= self.w.flags().1;
+        }
         self.w.times.punch += t1.elapsed();
         self.w.time += self.w.params.dt;
         self.w.step += 1;
@@ -356,55 +388,58 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         let t3 = Instant::now();
         self.w.times.pairs += t3 - t2;
         self.w.particle_stage(continue_step);
-        // the punch's reaction: the owned spheres' share, then every rank's in rank order
-        let mine: f64 = (0..self.owned.len()).filter(|&i| self.owned[i]).map(|i| self.w.wall_out[i].punch.z).sum();
+        // the punch's reaction and the box's virial: the rank's shares, then every rank's in rank
+        // order
+        let mine = self.sums();
         let far = self.w.flags().1;
         // the ghosts' kinematics after every step, the last one's too: a later chunk may evaluate
         // forces before it steps (after an expansion), and the damping reads the ghosts'
         // velocities (without them the thermal cycle drifted from one rank's by 3e-5 in density)
-        let (total, far) = self.forward(ranks, mine, far);
-        if let Some(p) = self.w.die.punch.as_mut() {
-            p.force = -total;
-        }
+        let (total, far) = self.forward(ranks, Some(mine), far);
+        self.apply(total);
         self.rebuild_due = far;
         self.w.times.particles += t3.elapsed();
     }
 
     /// The ghosts' positions, velocities and angular velocities from their owners (after the
     /// particle stage: the drift of the next step, or the last step's second half-kick); returns
-    /// the sum over ranks of `x` and whether `far` is true on any rank.
-    fn forward(&mut self, ranks: &dyn Ranks, x: f64, far: bool) -> (f64, bool) {
+    /// the sums over ranks of `sums` (in rank order; zeros for None) and whether `far` is true on
+    /// any rank.
+    fn forward(&mut self, ranks: &dyn Ranks, sums: Option<Sums>, far: bool) -> (Sums, bool) {
         let words = KINEMATIC_WORDS;
         let p = &self.w.particles;
         let f = &mut self.forward_buffers;
         f.send.clear();
         f.send_counts.clear();
         for list in &self.send {
-            f.send.extend_from_slice(&[x, f64::from(u8::from(far))]);
+            f.send.push(f64::from(u8::from(far)));
+            f.send.extend_from_slice(&sums.unwrap_or_default());
             for &i in list {
                 let i = i as usize;
                 for v in [p.pos[i], p.vel[i], p.omega[i]] {
                     f.send.extend_from_slice(&v.to_array());
                 }
             }
-            f.send_counts.push(2 + words * list.len());
+            f.send_counts.push(HEADER_WORDS + words * list.len());
         }
         f.recv_counts.clear();
-        f.recv_counts.extend(self.recv.iter().map(|l| 2 + words * l.len()));
+        f.recv_counts.extend(self.recv.iter().map(|l| HEADER_WORDS + words * l.len()));
         let t = Instant::now();
         ranks.exchange_into(&f.send, &f.send_counts, &mut f.recv, &f.recv_counts);
         self.w.times.exchange += t.elapsed();
-        let (mut total, mut any) = (0.0, false);
+        let (mut total, mut any): (Sums, bool) = ([0.0; HEADER_WORDS - 1], false);
         let p = &mut self.w.particles;
         let mut at = 0;
         for (list, &n) in self.recv.iter().zip(&f.recv_counts) {
             let m = &f.recv[at..at + n];
             at += n;
-            total += m[0];
-            any |= m[1] != 0.0;
+            any |= m[0] != 0.0;
+            for (t, v) in total.iter_mut().zip(&m[1..HEADER_WORDS]) {
+                *t += v;
+            }
             for (k, &i) in list.iter().enumerate() {
                 let i = i as usize;
-                let v = |j: usize| DVec3::from_slice(&m[2 + words * k + 3 * j..]);
+                let v = |j: usize| DVec3::from_slice(&m[HEADER_WORDS + words * k + 3 * j..]);
                 (p.pos[i], p.vel[i], p.omega[i]) = (v(0), v(1), v(2));
             }
         }
@@ -475,11 +510,68 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         records.sort_unstable_by_key(|r| r[0] as u32);
         states.sort_unstable_by_key(|k| k.ids);
         self.w.adopt(&records, &states);
+        self.relist(ranks);
+    }
+
+    /// The rank world's rebuild, at one step on every rank: its sort and pair list, owners and
+    /// forward lists, the ghost pairs dropped, the ghosts blind to the rebuild trigger, the pairs
+    /// counted for the virial. In a periodic box the list's reach (which with the box's strain
+    /// triggers the next rebuild) is the largest over the ranks, so that all rebuild together.
+    fn relist(&mut self, ranks: &dyn Ranks) {
         self.w.rebuild();
         self.rebuilds += 1;
         self.index(ranks);
         self.drop_ghost_pairs();
         self.blind_ghosts();
+        let (p, c) = (&self.w.particles, &self.w.contacts);
+        self.counted = c
+            .pairs
+            .iter()
+            .map(|&[a, b]| {
+                let (a, b) = (a as usize, b as usize);
+                self.owned[if p.id[a] < p.id[b] { a } else { b }]
+            })
+            .collect();
+        if let Some(reach) = self.w.cell.as_ref().map(|c| c.list_reach) {
+            let most = ranks.gather_all(&[reach]).iter().map(|m| m[0]).fold(reach, f64::max);
+            if let Some(c) = self.w.cell.as_mut() {
+                c.list_reach = most;
+            }
+        }
+    }
+
+    /// The slabs' cuts follow the periodic box along their axis (its strain, an expansion), as
+    /// every centre is remapped with it.
+    fn follow_box(&mut self) {
+        if let (Some(c), Some(p)) = (self.w.cell.as_ref(), self.slabs.period) {
+            let l = c.lengths.to_array()[self.slabs.axis];
+            if l != p {
+                let q = l / p;
+                for cut in self.slabs.cuts.iter_mut() {
+                    *cut *= q;
+                }
+                self.slabs.period = Some(l);
+            }
+        }
+    }
+
+    /// This rank's sums: the punch's reaction from its owned spheres, the virial of the pairs it
+    /// counts.
+    fn sums(&self) -> Sums {
+        let punch: f64 = (0..self.owned.len()).filter(|&i| self.owned[i]).map(|i| self.w.wall_out[i].punch.z).sum();
+        let v = self.w.virial_of(&self.counted);
+        [punch, v[0], v[1], v[2], v[3], v[4], v[5]]
+    }
+
+    /// The sums over the ranks set the punch force and the box's stress, as `World::run`'s
+    /// measures set them.
+    fn apply(&mut self, total: Sums) {
+        if let Some(p) = self.w.die.punch.as_mut() {
+            p.force = -total[0];
+        }
+        if self.w.cell.is_some() {
+            self.w.set_cell_virial([total[1], total[2], total[3], total[4], total[5], total[6]]);
+        }
     }
 
     /// Drops the pairs of two ghosts from the list: their forces are the owners' to compute (the
@@ -557,6 +649,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         }
         c.derive_second_order();
         whole.die = self.w.die.clone();
+        whole.cell = self.w.cell.clone();
         whole.time = self.w.time;
         whole.step = self.w.step;
         let t = self.w.times;

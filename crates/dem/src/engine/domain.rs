@@ -11,13 +11,13 @@
 //! states among them) gives each owned sphere the force and torque of the whole world. They agree
 //! to round-off, because the pair sums run in another order (tests/domain.rs).
 //!
-//! Not built yet:
-//! - the step across ranks: forward and reverse communication each step, migration and ghost
-//!   rebuild at each list rebuild;
-//! - the all-reduce of the punch force;
-//! - the MPI transport.
+//! The step across ranks (forward messages, migrations, the punch force and the box's stress
+//! summed over the ranks) is engine/decomposed.rs.
 //!
-//! Periodic worlds are not decomposed here.
+//! A periodic world (the RVE's box) is cut along its longest edge: the slabs then tile the box
+//! [0, L) and the first and last are neighbours across the boundary; a ghost is the sphere
+//! itself (not an image), and the rank world's minimum-image convention finds its pairs across
+//! the boundary, as the whole world's does.
 
 use crate::engine::walls::N_WALLS;
 use crate::engine::world::World;
@@ -32,14 +32,17 @@ pub struct KeyedState<S> {
     pub state: S,
 }
 
-/// Slabs along one axis: rank k owns the centres in `[cuts[k-1], cuts[k])`; the first slab is
-/// open below and the last one open above.
+/// Slabs along one axis: rank k owns the centres in `[cuts[k-1], cuts[k])`; in a die the first
+/// slab is open below and the last one open above; in a periodic box of edge `period` along the
+/// axis the slabs tile [0, period) (centres wrapped into it) and distances wrap around.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Slabs {
     /// 0, 1 or 2: x, y or z.
     pub axis: usize,
     /// Increasing; one fewer than the ranks.
     pub cuts: Vec<f64>,
+    /// The box's edge along the axis in a periodic world (the cuts then lie in (0, period)).
+    pub period: Option<f64>,
 }
 
 impl Slabs {
@@ -53,7 +56,41 @@ impl Slabs {
         let mut c: Vec<f64> = pos.iter().map(|x| x.to_array()[axis]).collect();
         c.sort_by(f64::total_cmp);
         let cuts = (1..ranks).map(|k| c[(k * c.len() / ranks).min(c.len().saturating_sub(1))]).collect();
-        Slabs { axis, cuts }
+        Slabs { axis, cuts, period: None }
+    }
+
+    /// `ranks` slabs of a periodic box of edges `lengths`, along its longest edge, with cuts at
+    /// the quantiles of the wrapped centres. The affine remap of the box's strain keeps every
+    /// centre's place between the cuts, so the cuts follow the strain ([`Slabs::stretch`]).
+    pub fn even_periodic(pos: &[DVec3], lengths: DVec3, ranks: usize) -> Slabs {
+        assert!(ranks >= 1, "at least one rank");
+        let l = lengths.to_array();
+        let axis = (0..3).max_by(|&a, &b| l[a].total_cmp(&l[b])).unwrap_or(2);
+        let period = l[axis];
+        let mut c: Vec<f64> = pos.iter().map(|x| wrap_along(x.to_array()[axis], period)).collect();
+        c.sort_by(f64::total_cmp);
+        let cuts = (1..ranks).map(|k| c[(k * c.len() / ranks).min(c.len().saturating_sub(1))]).collect();
+        Slabs { axis, cuts, period: Some(period) }
+    }
+
+    /// A periodic box's edge along the axis scaled by `q` (its strain over a step): the cuts
+    /// scale with it, as every centre is remapped.
+    pub fn stretch(&mut self, q: f64) {
+        if let Some(p) = self.period.as_mut() {
+            *p *= q;
+            for c in self.cuts.iter_mut() {
+                *c *= q;
+            }
+        }
+    }
+
+    /// The coordinate along the axis, wrapped into [0, period) in a periodic box.
+    fn along(&self, x: DVec3) -> f64 {
+        let c = x.to_array()[self.axis];
+        match self.period {
+            Some(p) => wrap_along(c, p),
+            None => c,
+        }
     }
 
     pub fn ranks(&self) -> usize {
@@ -62,7 +99,7 @@ impl Slabs {
 
     /// The rank that owns a centre at `x`.
     pub fn owner(&self, x: DVec3) -> usize {
-        let c = x.to_array()[self.axis];
+        let c = self.along(x);
         self.cuts.partition_point(|&cut| cut <= c)
     }
 
@@ -73,10 +110,21 @@ impl Slabs {
         if self.owner(x) == d {
             return true;
         }
-        let c = x.to_array()[self.axis];
-        let lo = if d == 0 { f64::NEG_INFINITY } else { self.cuts[d - 1] };
-        let hi = self.cuts.get(d).copied().unwrap_or(f64::INFINITY);
-        c >= lo - (reach + r) && c < hi + (reach + r)
+        let c = self.along(x);
+        let h = reach + r;
+        let within = |c: f64, lo: f64, hi: f64| c >= lo - h && c < hi + h;
+        match self.period {
+            None => {
+                let lo = if d == 0 { f64::NEG_INFINITY } else { self.cuts[d - 1] };
+                within(c, lo, self.cuts.get(d).copied().unwrap_or(f64::INFINITY))
+            }
+            Some(p) => {
+                // the slab and its halo on the circle of length p
+                let lo = if d == 0 { 0.0 } else { self.cuts[d - 1] };
+                let hi = self.cuts.get(d).copied().unwrap_or(p);
+                within(c, lo, hi) || within(c - p, lo, hi) || within(c + p, lo, hi)
+            }
+        }
     }
 
     /// Rank `rank`'s spheres (indices, increasing) and its ghosts ([`Slabs::holds`]).
@@ -91,6 +139,11 @@ impl Slabs {
         }
         (owned, ghosts)
     }
+}
+
+/// `c` wrapped into [0, p), as [`crate::engine::cell::wrap`] wraps a centre.
+fn wrap_along(c: f64, p: f64) -> f64 {
+    crate::engine::cell::wrap(DVec3::new(c, 0.0, 0.0), DVec3::new(p, 1.0, 1.0)).x
 }
 
 /// How far beyond its slab, plus its own radius r, a sphere is a ghost of the slab: r_max + the
@@ -126,13 +179,14 @@ impl<L: ContactLaw + Clone> World<L> {
     /// A world of the spheres `take` (indices into this world), with their wall states and the
     /// contact states of the pairs among them (`states`, keyed by ids: this world's
     /// [`World::states_by_id`], or what the ranks sent), at this world's time, temperature,
-    /// walls and punch. Its pair list is built at its first force evaluation. A die world only.
+    /// walls and punch, or in this world's periodic box. Its pair list is built at its first
+    /// force evaluation.
     pub fn sub_world(&self, take: &[usize], states: &[KeyedState<L::State>]) -> World<L> {
-        assert!(self.cell.is_none(), "periodic worlds are not decomposed");
         let particles = self.particles.select(take);
         // the masses are copied as integrated: no second scaling
         let mut w =
             World::new(particles, self.die.clone(), self.law.clone(), crate::WorldParams { mass_scale: 1.0, ..self.params.clone() });
+        w.cell = self.cell.clone();
         w.params = self.params.clone();
         w.time = self.time;
         w.step = self.step;

@@ -445,7 +445,7 @@ impl<L: ContactLaw> World<L> {
     /// The box's step: edge velocities from the controls, the edges moved, every centre and
     /// the list's reference positions remapped affinely; a rebuild when the box has strained
     /// enough since the last one to use up its share of the skin.
-    fn advance_cell(&mut self) {
+    pub(crate) fn advance_cell(&mut self) {
         let dt = self.params.dt;
         let Some(c) = self.cell.as_mut() else { return };
         let s = c.advance(dt);
@@ -463,15 +463,44 @@ impl<L: ContactLaw> World<L> {
 
     /// The averaged stress of the periodic box from the particle stage's block sums (fixed order).
     fn measure_cell(&mut self) {
-        let Some(c) = self.cell.as_mut() else { return };
         let mut v = [0.0f64; 6];
         for b in &self.stress_blocks {
             for k in 0..6 {
                 v[k] += b[k];
             }
         }
+        self.set_cell_virial(v);
+    }
+
+    /// The box's averaged stress from the virial Σ sym(d ⊗ f) over every pair (xx, yy, zz, xy,
+    /// xz, yz): σ = virial / V.
+    pub(crate) fn set_cell_virial(&mut self, v: [f64; 6]) {
+        let Some(c) = self.cell.as_mut() else { return };
         let inv = 1.0 / c.volume();
         c.stress = [[v[0] * inv, v[3] * inv, v[4] * inv], [v[3] * inv, v[1] * inv, v[5] * inv], [v[4] * inv, v[5] * inv, v[2] * inv]];
+    }
+
+    /// The virial Σ sym(d ⊗ f) of the pairs k with `counted(k)`, in pair order, from the last
+    /// pair stage's branch vectors and forces (periodic worlds; zero in a die): a rank's share of
+    /// the box's stress.
+    pub(crate) fn virial_of(&self, counted: &[bool]) -> [f64; 6] {
+        let mut v = [0.0f64; 6];
+        if self.cell.is_none() {
+            return v;
+        }
+        for (k, (&d, o)) in self.branch.iter().zip(&self.contacts.out).enumerate() {
+            if !counted[k] {
+                continue;
+            }
+            let f = o.f;
+            v[0] += d.x * f.x;
+            v[1] += d.y * f.y;
+            v[2] += d.z * f.z;
+            v[3] += 0.5 * (d.x * f.y + d.y * f.x);
+            v[4] += 0.5 * (d.x * f.z + d.z * f.x);
+            v[5] += 0.5 * (d.y * f.z + d.z * f.y);
+        }
+        v
     }
 
     /// The squared displacement since the last build that triggers a rebuild: (skin/2)² in a die,
