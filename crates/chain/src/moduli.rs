@@ -154,6 +154,7 @@ impl Stage for Moduli {
                 min_temperature_k: Some(t_hold - 150.0),
                 reuse: true,
                 parallel_runs: 2,
+                decompose: false,
             };
             let r = env.pool.install(|| rve_study(&setup, &opts, &dir.join("rve"), env.say))?;
             let Some(tp) = &r.table else {

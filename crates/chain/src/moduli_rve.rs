@@ -45,6 +45,9 @@ pub struct RveStudyOptions {
     pub reuse: bool,
     /// Runs at once (each on one thread; the results do not depend on it).
     pub parallel_runs: usize,
+    /// Under several ranks: every run spread over all of them by domain decomposition, one run
+    /// after the other (for cells too large for one process), instead of one run per rank.
+    pub decompose: bool,
 }
 
 /// One run of the study.
@@ -343,9 +346,12 @@ fn run_missing(
         let d = out.join(r.name());
         !(opts.reuse && d.join("rve.csv").exists() && d.join("summary.json").exists())
     };
+    // decomposed: every rank takes part in every run
+    let decomposed = opts.decompose && ranks.size() > 1;
+    let mine = |k: usize| decomposed || ranks.owns(k);
     for &seed in &s.rve.seeds {
         let todo: Vec<RveRunSpec> =
-            all.iter().enumerate().filter(|(k, r)| r.seed == seed && ranks.owns(*k) && missing(r)).map(|(_, r)| *r).collect();
+            all.iter().enumerate().filter(|(k, r)| r.seed == seed && mine(*k) && missing(r)).map(|(_, r)| *r).collect();
         // rank 0 packs every seed with a missing run, so the report has every packing
         if todo.is_empty() && !(ranks.is_root() && all.iter().any(|r| r.seed == seed && missing(r))) {
             continue;
@@ -363,6 +369,26 @@ fn run_missing(
             wall_s: packed.wall_s,
         });
         if todo.is_empty() {
+            continue;
+        }
+        if decomposed {
+            // one run after the other, each over all the ranks (the same packed cell on each);
+            // a run's failure is found alike on every rank (from the gathered cell)
+            for spec in &todo {
+                let dir = out.join(spec.name());
+                if ranks.is_root() {
+                    let _ = std::fs::remove_file(dir.join("summary.json"));
+                    let _ = std::fs::remove_file(dir.join(FAILURE_NOTE));
+                }
+                let w = packed.duplicate(s.source.law.clone());
+                if let Err(e) = rve::cycle_on(s, w, *spec, packed.density, &dir, ranks, &mut |m: &str| say(&format!("  {m}"))) {
+                    say(&format!("  {}: failed: {e}", spec.name()));
+                    if ranks.is_root() {
+                        let _ = std::fs::create_dir_all(&dir).and_then(|()| std::fs::write(dir.join(FAILURE_NOTE), format!("{e}\n")));
+                    }
+                    failures.push(FailedRun { name: spec.name(), error: e.to_string() });
+                }
+            }
             continue;
         }
         // a run that fails (a cell too small for its path's deformation, an instability) is

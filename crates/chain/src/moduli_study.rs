@@ -165,15 +165,18 @@ pub fn load(path: &Path) -> Result<ModuliConfig> {
 /// The study of a config file, die specimen or RVE (with `[rve]`), into `out` (default: the
 /// config's `output`, relative to it): its text report and its JSON summary.
 pub fn run_file_any(path: &Path, out: Option<&Path>, say: &(dyn Fn(&str) + Sync)) -> Result<(String, serde_json::Value)> {
-    Ok(run_file_spread(path, out, &Single, say)?.expect("one rank is the root"))
+    Ok(run_file_spread(path, out, &Single, false, say)?.expect("one rank is the root"))
 }
 
 /// [`run_file_any`] with the runs spread over `ranks` ([`study_spread`],
-/// [`crate::moduli_rve::rve_study_spread`]): the report on rank 0, `None` on the others.
+/// [`crate::moduli_rve::rve_study_spread`]): the report on rank 0, `None` on the others. With
+/// `decompose`, each run is spread over all the ranks by domain decomposition instead, one run
+/// after the other (the results are then the serial ones to round-off, not bit for bit).
 pub fn run_file_spread(
     path: &Path,
     out: Option<&Path>,
     ranks: &dyn Ranks,
+    decompose: bool,
     say: &(dyn Fn(&str) + Sync),
 ) -> Result<Option<(String, serde_json::Value)>> {
     let cfg = load(path)?;
@@ -181,7 +184,7 @@ pub fn run_file_spread(
     let out = out.map(Path::to_path_buf).unwrap_or_else(|| base.join(&cfg.output));
     let Some(rve) = cfg.rve.clone() else {
         let setup = hot_press::load(&base.join(&cfg.sinter))?;
-        let Some(s) = study_spread(&setup, &cfg, &out, ranks, say)? else { return Ok(None) };
+        let Some(s) = study_spread(&setup, &cfg, &out, ranks, decompose, say)? else { return Ok(None) };
         return Ok(Some((s.text.clone(), serde_json::to_value(&s)?)));
     };
     let setup = RveSetup::load(&base.join(&cfg.sinter), rve, path, out.clone())?;
@@ -190,6 +193,7 @@ pub fn run_file_spread(
         min_temperature_k: cfg.min_temperature_k,
         reuse: cfg.reuse,
         parallel_runs: cfg.parallel_runs.unwrap_or(2),
+        decompose,
     };
     let Some(s) = crate::moduli_rve::rve_study_spread(&setup, &opts, &out, ranks, say)? else { return Ok(None) };
     Ok(Some((s.text.clone(), serde_json::to_value(&s)?)))
@@ -242,7 +246,7 @@ pub struct ModuliStudy {
 
 /// The whole study into `out` (runs that are not there yet are made first); `say` gets progress.
 pub fn study(setup: &SinterSetup, cfg: &ModuliConfig, out: &Path, say: &dyn Fn(&str)) -> Result<ModuliStudy> {
-    Ok(study_spread(setup, cfg, out, &Single, say)?.expect("one rank is the root"))
+    Ok(study_spread(setup, cfg, out, &Single, false, say)?.expect("one rank is the root"))
 }
 
 /// [`study`] spread over `ranks` ([`sinterscale_core::ranks`]): each pressure's DEM run made by
@@ -254,6 +258,7 @@ pub fn study_spread(
     cfg: &ModuliConfig,
     out: &Path,
     ranks: &dyn Ranks,
+    decompose: bool,
     say: &dyn Fn(&str),
 ) -> Result<Option<ModuliStudy>> {
     let runs = setup.runs();
@@ -262,13 +267,19 @@ pub fn study_spread(
         let r = &setup.press.packing.radii;
         r.iter().sum::<f64>() / r.len().max(1) as f64
     };
-    // the DEM runs first, each pressure by one rank (all by this process on one rank)
+    // the DEM runs first, each pressure by one rank (all by this process on one rank), or with
+    // `decompose` each over all the ranks
+    let decomposed = decompose && ranks.size() > 1;
     let share = || -> Result<()> {
         for (k, s) in runs.iter().enumerate() {
             let csv = s.press.out_dir.join("sinter.csv");
-            if ranks.owns(k) && !(cfg.reuse && csv.exists() && s.press.out_dir.join("summary.json").exists()) {
+            if (decomposed || ranks.owns(k)) && !(cfg.reuse && csv.exists() && s.press.out_dir.join("summary.json").exists()) {
                 say(&format!("moduli: running the DEM at {:.1} MPa into {}", s.pressure.eval(s.hold.0) / 1e6, s.press.out_dir.display()));
-                hot_press::run(s, &mut |m: &str| say(&format!("  {m}")))?;
+                if decomposed {
+                    hot_press::run_on(s, ranks, &mut |m: &str| say(&format!("  {m}")))?;
+                } else {
+                    hot_press::run(s, &mut |m: &str| say(&format!("  {m}")))?;
+                }
             }
         }
         Ok(())

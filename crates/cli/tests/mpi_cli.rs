@@ -142,6 +142,45 @@ fn two_ranks_make_the_rve_moduli_study_of_one() {
     files.extend(names(&va).iter().map(|n| format!("moduli-{n}.csv")));
     let files: Vec<&str> = files.iter().map(String::as_str).collect();
     same_files(&a.path().join("out"), &b.path().join("out"), &files);
+    // --decompose: each run spread over both ranks (the periodic cell cut in two slabs), one run
+    // after the other. The sums run in another order, so the runs part from the serial ones at
+    // round-off, and this cycle amplifies that: its hold's start is an event where a one-ulp
+    // shift of one centre jumps from a 4e-11 to a 4e-8 difference in density, and the 2-rank
+    // layout from 3e-11 to 5e-7 (measured on the hydrostatic 15 MPa cell; tests/rve_spread.rs
+    // shows round-off, 4e-15, on a cycle without such an event). So every row's density and box
+    // edges must be the serial run's within 1e-5 relative (measured at most 3e-6)
+    let c = tempfile::tempdir().unwrap();
+    let (ok, sc, err) = mpirun(2, &["moduli", &study, "--out", "out", "--json", "--decompose"], c.path());
+    assert!(ok, "2-rank decomposed study: {err}");
+    let vc: serde_json::Value = serde_json::from_str(&sc).unwrap();
+    assert_eq!(names(&va), names(&vc));
+    let columns = |d: &Path, name: &str| -> Vec<Vec<f64>> {
+        let text = std::fs::read_to_string(d.join("out").join(name).join("rve.csv")).unwrap();
+        let head: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+        ["relative_density", "lx_m", "ly_m", "lz_m"]
+            .iter()
+            .map(|c| {
+                let k = head.iter().position(|h| h == c).unwrap();
+                text.lines().skip(1).map(|l| l.split(',').nth(k).unwrap().parse().unwrap()).collect()
+            })
+            .collect()
+    };
+    let mut worst = 0.0f64;
+    for n in names(&va) {
+        let (x, y) = (columns(a.path(), &n), columns(c.path(), &n));
+        for (p, q) in x.iter().zip(&y) {
+            assert_eq!(p.len(), q.len(), "{n}: the same rows");
+            let gap = p.iter().zip(q).map(|(u, v)| ((u - v) / u).abs()).fold(0.0, f64::max);
+            assert!(gap < 1e-5, "{n}: a row of rve.csv parts from the serial run's by {gap:e}");
+            worst = worst.max(gap);
+        }
+        let summary = |d: &Path| -> serde_json::Value {
+            serde_json::from_str(&std::fs::read_to_string(d.join("out").join(&n).join("summary.json")).unwrap()).unwrap()
+        };
+        assert_eq!(summary(c.path())["ranks"], 2, "{n}");
+        assert_eq!(summary(c.path())["lost_contact_states"], 0, "{n}");
+    }
+    println!("decomposed against serial: density and box edges within {worst:.1e} relative");
 }
 
 /// A sweep whose hot pressing stops on its quasi-static check (the RVE test's die, 100 pressing

@@ -20,7 +20,9 @@ use std::path::PathBuf;
 /// table from the die path and its continuum closure (docs/rve.md).
 ///
 /// Built with `--features mpi`, `mpirun -np N sinter moduli …` spreads the runs over the ranks
-/// (one run each, round robin; rank 0 writes the study, identical to one process's: docs/mpi.md).
+/// (one run each, round robin; rank 0 writes the study, identical to one process's: docs/mpi.md);
+/// with --decompose each run is spread over all the ranks instead (domain decomposition of the
+/// die specimen or of the periodic cell).
 ///
 /// Example: sinter moduli examples/moduli/nial-moduli.toml --json
 /// Example: sinter moduli examples/moduli/nial-moduli-rve.toml --json
@@ -33,6 +35,11 @@ pub struct Args {
     /// Output directory (default: the config's `output`).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Under mpirun: spread each run over all the ranks by domain decomposition, one run after
+    /// the other (for specimens or cells too large for one process), instead of one run per
+    /// rank. The results are one process's to round-off (docs/mpi.md).
+    #[arg(long)]
+    pub decompose: bool,
 }
 
 pub fn run(args: Args, ctx: &Ctx) -> Result<()> {
@@ -44,7 +51,9 @@ pub fn run(args: Args, ctx: &Ctx) -> Result<()> {
     };
     // under MPI the runs are spread over the ranks and rank 0 writes the study
     let ranks = sinterscale_core::ranks::current();
-    if let Some((text, json)) = sinterscale_chain::moduli_study::run_file_spread(&args.config, args.out.as_deref(), ranks, &say)? {
+    if let Some((text, json)) =
+        sinterscale_chain::moduli_study::run_file_spread(&args.config, args.out.as_deref(), ranks, args.decompose, &say)?
+    {
         ctx.report(&text, &json);
     }
     Ok(())

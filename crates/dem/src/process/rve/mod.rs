@@ -32,7 +32,7 @@
 
 mod run;
 
-pub use run::{cycle, pack, Packed, RveRow, RveSummary, COLUMNS, UNIAXIAL_RELEASE_NECK, UNIAXIAL_RELEASE_S};
+pub use run::{cycle, cycle_on, pack, Packed, RveRow, RveSummary, COLUMNS, UNIAXIAL_RELEASE_NECK, UNIAXIAL_RELEASE_S};
 
 use super::hot_press::SinterSetup;
 use crate::distribution::SizeDistribution;

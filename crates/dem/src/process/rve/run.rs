@@ -6,6 +6,7 @@
 
 use super::{RveRunSpec, RveSetup, StressPath};
 use crate::engine::cell::{AxisControl, PeriodicCell};
+use crate::engine::decomposed::Spread;
 use crate::engine::world::{World, WorldParams};
 use crate::laws::sintering::{SinterState, SinteringLaw};
 use crate::process::hot_press::{mean_contact_radius, mean_neck};
@@ -14,6 +15,7 @@ use crate::process::quasi_static::AdaptiveStep;
 use glam::DVec3;
 use serde::Serialize;
 use sinterscale_core::io::{write_json, Table};
+use sinterscale_core::ranks::{Ranks, Single};
 use sinterscale_core::InputError;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -328,12 +330,17 @@ fn stiffness(w: &World<SinteringLaw>) -> (f64, DVec3) {
     (k, g / (l * l))
 }
 
-/// Sets the box masses for the step dt: the box mode at most as fast as the stiffest contact's,
+/// The box masses for the step dt: the box mode at most as fast as the stiffest contact's,
 /// M_a = (dt/f)² k G_a.
-fn set_box_mass(w: &mut World<SinteringLaw>, k: f64, dt: f64, f: f64) {
+fn box_mass(w: &World<SinteringLaw>, k: f64, dt: f64, f: f64) -> DVec3 {
     let (_, g) = stiffness(w);
+    (g * k * (dt / f).powi(2)).max(DVec3::splat(f64::MIN_POSITIVE))
+}
+
+fn set_box_mass(w: &mut World<SinteringLaw>, k: f64, dt: f64, f: f64) {
+    let m = box_mass(w, k, dt, f);
     if let Some(c) = w.cell.as_mut() {
-        c.mass = (g * k * (dt / f).powi(2)).max(DVec3::splat(f64::MIN_POSITIVE));
+        c.mass = m;
     }
 }
 
@@ -512,20 +519,48 @@ pub struct RveSummary {
     pub ended_early_s: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ended_early: Option<String>,
+    /// The ranks the run was spread over (1: one process).
+    #[serde(default = "one_rank")]
+    pub ranks: usize,
+}
+
+fn one_rank() -> usize {
+    1
 }
 
 /// Cold loading and the cycle of one run from a packed cell (consumed), into `out_dir/rve.csv`
 /// and `summary.json`.
 pub fn cycle(
     s: &RveSetup,
-    mut w: World<SinteringLaw>,
+    w: World<SinteringLaw>,
     spec: RveRunSpec,
     packing_density: f64,
     out_dir: &std::path::Path,
     progress: &mut dyn FnMut(&str),
 ) -> Result<RveSummary, InputError> {
+    cycle_on(s, w, spec, packing_density, out_dir, &Single, progress)
+}
+
+/// [`cycle`] with the cell's steps spread over `ranks` by domain decomposition
+/// (engine/decomposed.rs; every rank calls it with the same packed cell). Every change to the
+/// cell between chunks is made on every rank's world alike, the whole cell is gathered for the
+/// rows, the quasi-static checks and the box masses, and rank 0 writes. One rank: [`cycle`], bit
+/// for bit; more: the same run to round-off at first (the sums run in other orders).
+pub fn cycle_on(
+    s: &RveSetup,
+    mut w: World<SinteringLaw>,
+    spec: RveRunSpec,
+    packing_density: f64,
+    out_dir: &std::path::Path,
+    ranks: &dyn Ranks,
+    progress: &mut dyn FnMut(&str),
+) -> Result<RveSummary, InputError> {
     let t_run = Instant::now();
-    std::fs::create_dir_all(out_dir).map_err(|source| InputError::Write { path: out_dir.to_path_buf(), source })?;
+    let root = ranks.is_root();
+    if root {
+        std::fs::create_dir_all(out_dir).map_err(|source| InputError::Write { path: out_dir.to_path_buf(), source })?;
+    }
+    let mut spread = Spread::new();
     let src = &s.source;
     w.law = rve_law(s);
     let n = w.particles.len();
@@ -556,17 +591,33 @@ pub fn cycle(
     // is a less stable integration, measured: KE/elastic 4 at q = 0.5)
     let sqrt_q = s.rve.mass_scale_multiplier.sqrt();
     let factor_of = |dt: f64| ((dt * sqrt_q / f).powi(2) * k_est.get() / m_min).max(1.0);
-    let set_step = |w: &mut World<SinteringLaw>, dt: f64, cold_m: u64| {
+    // the box masses come from the whole cell's contacts (gathered), and go to every rank
+    let set_step = |w: &mut World<SinteringLaw>, spread: &mut Spread<SinteringLaw>, dt: f64, cold_m: u64| {
         let dt_eff = dt * sqrt_q * cold_m as f64;
         let factor = factor_of(dt) * (cold_m * cold_m) as f64;
-        w.particles.scale_mass(factor / w.params.mass_scale);
-        w.params.mass_scale = factor;
-        w.params.dt = dt_eff;
-        set_box_mass(w, k_est.get(), dt_eff, f);
+        spread.sync(w, ranks);
+        let mass = box_mass(w, k_est.get(), dt_eff, f);
+        spread.each(w, |w| {
+            w.particles.scale_mass(factor / w.params.mass_scale);
+            w.params.mass_scale = factor;
+            w.params.dt = dt_eff;
+            if let Some(c) = w.cell.as_mut() {
+                c.mass = mass;
+            }
+        });
+    };
+    let set_box = |w: &mut World<SinteringLaw>, spread: &mut Spread<SinteringLaw>| {
+        spread.sync(w, ranks);
+        let mass = box_mass(w, k_est.get(), w.params.dt, f);
+        spread.each(w, |w| {
+            if let Some(c) = w.cell.as_mut() {
+                c.mass = mass;
+            }
+        });
     };
     let m_cold = src.cold_multiple;
     let mut cold_mode = m_cold > 1 && t_cross > 0.0;
-    set_step(&mut w, step.dt(), if cold_mode { m_cold } else { 1 });
+    set_step(&mut w, &mut spread, step.dt(), if cold_mode { m_cold } else { 1 });
     for v in w.particles.vel.iter_mut().chain(w.particles.omega.iter_mut()) {
         *v = DVec3::ZERO;
     }
@@ -575,19 +626,17 @@ pub fn cycle(
     let sigma0 = w.cell.as_ref().expect("periodic").stress;
     for k in 0..300u64 {
         let ramp = ((k + 1) as f64 / 100.0).min(1.0);
-        let c = w.cell.as_mut().expect("periodic");
-        for a in 0..3 {
-            c.control[a] = match ctrl[a] {
-                AxisControl::Stress(t) => AxisControl::Stress(sigma0[a][a] + (t - sigma0[a][a]) * ramp),
-                r => r,
-            };
-        }
-        w.run(1);
+        let control: [AxisControl; 3] = std::array::from_fn(|a| match ctrl[a] {
+            AxisControl::Stress(t) => AxisControl::Stress(sigma0[a][a] + (t - sigma0[a][a]) * ramp),
+            r => r,
+        });
+        spread.each(&mut w, |w| w.cell.as_mut().expect("periodic").control = control);
+        spread.run(&mut w, 1, ranks);
         if k % 50 == 49 {
-            let dt = w.params.dt;
-            set_box_mass(&mut w, k_est.get(), dt, f);
+            set_box(&mut w, &mut spread);
         }
     }
+    spread.sync(&mut w, ranks);
     if non_finite(&w) {
         return Err(unstable(s, &w, "cold loading"));
     }
@@ -595,13 +644,15 @@ pub fn cycle(
     let density_cold = w.relative_density();
     progress(&format!("{}: cold-loaded to ρ {density_cold:.4} in {cold_wall:.1} s", spec.name()));
     // --- the cycle, from rest ---
-    if let Some(c) = w.cell.as_mut() {
-        c.control = ctrl;
-        c.velocity = DVec3::ZERO;
-    }
-    for v in w.particles.vel.iter_mut().chain(w.particles.omega.iter_mut()) {
-        *v = DVec3::ZERO;
-    }
+    spread.each(&mut w, |w| {
+        if let Some(c) = w.cell.as_mut() {
+            c.control = ctrl;
+            c.velocity = DVec3::ZERO;
+        }
+        for v in w.particles.vel.iter_mut().chain(w.particles.omega.iter_mut()) {
+            *v = DVec3::ZERO;
+        }
+    });
     let alpha = src.alpha;
     let expansion = |t: f64| (1.0 + alpha * (t - src.t_ref)) / (1.0 + alpha * (src.initial_temperature - src.t_ref));
     let (mut f_cur, mut f_built) = (1.0f64, 1.0f64);
@@ -614,7 +665,9 @@ pub fn cycle(
     // VTK frames at the start of the cycle and at its end (particles, the periodic cell's edges,
     // the necks; docs/outputs.md)
     let mut frames = FrameSet::new(out_dir, w.time);
-    frame_sintering(&mut frames, &w)?;
+    if root {
+        frame_sintering(&mut frames, &w)?;
+    }
     let mut table = Table::new(COLUMNS);
     let row0 = measure_row(&w, 1, 0.0, p, 0.0, &ctrl);
     table.push(row0.values());
@@ -638,9 +691,11 @@ pub fn cycle(
         }
         let k = (((t_next - t) / dt).round() as u64).max(1);
         ctrl = controls(spec.path, p, p_jam, t, t_cross, t_release);
-        if let Some(c) = w.cell.as_mut() {
-            c.control = ctrl;
-        }
+        spread.each(&mut w, |w| {
+            if let Some(c) = w.cell.as_mut() {
+                c.control = ctrl;
+            }
+        });
         if !w.cell.as_ref().is_some_and(|c| c.fits(1.02 * c.list_reach)) {
             let message = format!(
                 "the periodic box of the {} run shrank to {} µm at t = {t:.0} s, under twice the pair cutoff {:.1} µm on an axis",
@@ -659,6 +714,7 @@ pub fn cycle(
             // rows; on the other paths a box this small means too few particles
             if spec.path == StressPath::Uniaxial {
                 progress(&format!("  {message}: the uniaxial run ends here (the compact failed under its load)"));
+                spread.sync(&mut w, ranks);
                 let row = measure_row(&w, if t < hold0 - eps { 1 } else { 2 }, t, p, thermal, &ctrl);
                 if t > next_row - csv_dt + eps {
                     table.push(row.values());
@@ -675,19 +731,25 @@ pub fn cycle(
         let tm = t + 0.5 * k as f64 * dt;
         let temp = src.temperature.eval(tm);
         let h = 1e-3 * dt;
-        w.temperature = temp;
-        w.dtemperature_dt = (src.temperature.eval(tm + h) - src.temperature.eval(tm - h)) / (2.0 * h);
+        let rate = (src.temperature.eval(tm + h) - src.temperature.eval(tm - h)) / (2.0 * h);
+        spread.each(&mut w, |w| (w.temperature, w.dtemperature_dt) = (temp, rate));
         let f_new = expansion(temp);
         if f_new != f_cur {
-            w.expand(f_new / f_cur);
-            thermal += (f_new / f_cur).ln();
+            let q = f_new / f_cur;
+            thermal += q.ln();
             f_cur = f_new;
-            if (f_cur - f_built).abs() * r_max > 0.05 * skin {
-                w.invalidate();
+            let rebuild = (f_cur - f_built).abs() * r_max > 0.05 * skin;
+            spread.each(&mut w, |w| {
+                w.expand(q);
+                if rebuild {
+                    w.invalidate();
+                }
+            });
+            if rebuild {
                 f_built = f_cur;
             }
         }
-        w.run(k);
+        spread.run(&mut w, k, ranks);
         steps += k;
         since_check += k;
         t += k as f64 * dt;
@@ -701,7 +763,7 @@ pub fn cycle(
         // leaving the cold steps at T_start
         if cold_mode && t >= t_cross - eps {
             cold_mode = false;
-            set_step(&mut w, step.dt(), 1);
+            set_step(&mut w, &mut spread, step.dt(), 1);
         }
         // the quasi-static checks and the adaptive step, every CHECK_EVERY_S of the sintering
         // stage (and at least 20 steps): the window of a decision is then a fixed stretch of
@@ -710,6 +772,7 @@ pub fn cycle(
         if sintering && temp >= control_from && since_check >= 20 && since_check_s >= CHECK_EVERY_S {
             since_check = 0;
             since_check_s = 0.0;
+            spread.sync(&mut w, ranks);
             let (ke, ub) = quasi_static_ratios(&w);
             if spec.path == StressPath::Uniaxial && t_release.is_infinite() && mean_neck(&w).0 >= s.rve.uniaxial_release_neck {
                 t_release = t;
@@ -725,15 +788,14 @@ pub fn cycle(
                 k_est.set(1.25 * k_now);
             }
             if let Some(q) = step.check(ke, ub) {
-                set_step(&mut w, step.dt(), 1);
+                set_step(&mut w, &mut spread, step.dt(), 1);
                 changes += 1;
                 progress(&format!("  t = {t:.0} s: step {} s (×{q}; KE/elastic {ke:.2e}, unbalanced {ub:.2e})", step.dt()));
             } else if stiffer {
-                set_step(&mut w, step.dt(), 1);
+                set_step(&mut w, &mut spread, step.dt(), 1);
             } else {
                 // the box's stiffness grows with its contacts (G_a) at a fixed k
-                let dt = w.params.dt;
-                set_box_mass(&mut w, k_est.get(), dt, f);
+                set_box(&mut w, &mut spread);
             }
         }
         let stage = if t < hold0 - eps {
@@ -745,6 +807,7 @@ pub fn cycle(
         };
         let at_boundary = (t - hold0).abs() < eps || (t - hold1).abs() < eps;
         if t >= next_row - eps || at_boundary || t >= duration - eps {
+            spread.sync(&mut w, ranks);
             let row = measure_row(&w, stage, t, p, thermal, &ctrl);
             if !cold_mode && temp >= control_from {
                 max_ke = max_ke.max(row.kinetic_to_elastic);
@@ -774,9 +837,12 @@ pub fn cycle(
         }
     }
     sinterscale_core::progress::finish(&spec.name());
-    frame_sintering(&mut frames, &w)?;
+    spread.sync(&mut w, ranks);
     let csv = out_dir.join("rve.csv");
-    table.write_csv(&csv)?;
+    if root {
+        frame_sintering(&mut frames, &w)?;
+        table.write_csv(&csv)?;
+    }
     let (neck, _) = mean_neck(&w);
     if ended.is_some() {
         let rho = w.relative_density();
@@ -813,8 +879,11 @@ pub fn cycle(
         lateral_release_s: t_release.is_finite().then_some(t_release),
         ended_early_s: ended.as_ref().map(|e| e.0),
         ended_early: ended.map(|e| e.1),
+        ranks: ranks.size(),
     };
-    write_json(&out_dir.join("summary.json"), &summary)?;
+    if root {
+        write_json(&out_dir.join("summary.json"), &summary)?;
+    }
     progress(&format!(
         "{}: ρ {:.4} → {:.4} (hold start) → {:.4} (end of hold); KE/elastic ≤ {:.3}, unbalanced ≤ {:.4}, servo error ≤ {:.3}; {} steps in {:.1} s",
         summary.name,
