@@ -372,8 +372,10 @@ fn run_missing(
             continue;
         }
         if decomposed {
-            // one run after the other, each over all the ranks (the same packed cell on each);
-            // a run's failure is found alike on every rank (from the gathered cell)
+            // one run after the other, each over all the ranks (the same packed cell on each), one
+            // thread per rank (a rank per core); a run's failure is found alike on every rank
+            // (from the gathered cell)
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
             for spec in &todo {
                 let dir = out.join(spec.name());
                 if ranks.is_root() {
@@ -381,7 +383,9 @@ fn run_missing(
                     let _ = std::fs::remove_file(dir.join(FAILURE_NOTE));
                 }
                 let w = packed.duplicate(s.source.law.clone());
-                if let Err(e) = rve::cycle_on(s, w, *spec, packed.density, &dir, ranks, &mut |m: &str| say(&format!("  {m}"))) {
+                if let Err(e) =
+                    pool.install(|| rve::cycle_on(s, w, *spec, packed.density, &dir, ranks, &mut |m: &str| say(&format!("  {m}"))))
+                {
                     say(&format!("  {}: failed: {e}", spec.name()));
                     if ranks.is_root() {
                         let _ = std::fs::create_dir_all(&dir).and_then(|()| std::fs::write(dir.join(FAILURE_NOTE), format!("{e}\n")));

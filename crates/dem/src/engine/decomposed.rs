@@ -179,6 +179,25 @@ impl<L: ContactLaw + Clone> Spread<L> {
         q.indicators(w.particles.len())
     }
 
+    /// Every rank's partial results of `f` (collective), in rank order: `f(world, sphere, pair)`
+    /// on this rank's world, where `sphere(i)` says whether its sphere i is owned here and
+    /// `pair(k)` whether the lower id of its pair k is (so that each sphere and each pair of the
+    /// whole world is counted on one rank). For sums and extrema the caller combines without a
+    /// gather of the world. One rank, or a whole world in sync: `f` on the whole world with every
+    /// sphere and pair counted, alone.
+    pub fn partials(
+        &self,
+        w: &World<L>,
+        ranks: &dyn Ranks,
+        f: impl Fn(&World<L>, &dyn Fn(usize) -> bool, &dyn Fn(usize) -> bool) -> Vec<f64>,
+    ) -> Vec<Vec<f64>> {
+        let Some(r) = self.rank.as_ref().filter(|_| !self.synced) else {
+            return vec![f(w, &|_| true, &|_| true)];
+        };
+        let mine = f(&r.w, &|i| r.owned[i], &|k| r.counted[k]);
+        ranks.gather_all(&mine)
+    }
+
     /// Gathers the whole world on every rank (collective), as after `World::run`.
     pub fn sync(&mut self, w: &mut World<L>, ranks: &dyn Ranks) {
         if self.synced {

@@ -316,29 +316,43 @@ fn controls(path: StressPath, p: f64, p_jam: f64, t: f64, t_sinter: f64, t_relea
 /// Largest normal stiffness 2E* sqrt(R* u) of the touching pairs, and the box's geometric factors
 /// G_a = Σ (d_a n_a)²/L_a² (the box stiffness along a is at most k G_a).
 fn stiffness(w: &World<SinteringLaw>) -> (f64, DVec3) {
+    stiffness_of(w, &[stiffness_parts(w, &|_| true)])
+}
+
+/// [`stiffness`]'s parts over the pairs `pair` (the largest k, and Σ (d_a n_a)²).
+fn stiffness_parts(w: &World<SinteringLaw>, pair: &dyn Fn(usize) -> bool) -> Vec<f64> {
     let e = w.law.cold.pair(0, 0).e_star;
-    let l = w.cell.as_ref().expect("periodic").lengths;
     let (mut k, mut g) = (0.0f64, DVec3::ZERO);
     for (m, o) in w.contacts.out.iter().enumerate() {
-        if o.h > 0.0 {
+        if o.h > 0.0 && pair(m) {
             let geo = w.pair_geometry(m);
             k = k.max(2.0 * e * (geo.r_eff * geo.overlap).sqrt());
             let d = geo.normal * (geo.r_i + geo.r_j - geo.overlap);
             g += (d * geo.normal) * (d * geo.normal);
         }
     }
+    vec![k, g.x, g.y, g.z]
+}
+
+/// [`stiffness`] from the parts of every rank (in rank order).
+fn stiffness_of(w: &World<SinteringLaw>, parts: &[Vec<f64>]) -> (f64, DVec3) {
+    let l = w.cell.as_ref().expect("periodic").lengths;
+    let (mut k, mut g) = (0.0f64, DVec3::ZERO);
+    for p in parts {
+        k = k.max(p[0]);
+        g += DVec3::new(p[1], p[2], p[3]);
+    }
     (k, g / (l * l))
 }
 
-/// The box masses for the step dt: the box mode at most as fast as the stiffest contact's,
-/// M_a = (dt/f)² k G_a.
-fn box_mass(w: &World<SinteringLaw>, k: f64, dt: f64, f: f64) -> DVec3 {
-    let (_, g) = stiffness(w);
+/// The box masses for the step dt from the box's geometric factors `g`: the box mode at most as
+/// fast as the stiffest contact's, M_a = (dt/f)² k G_a.
+fn box_mass(g: DVec3, k: f64, dt: f64, f: f64) -> DVec3 {
     (g * k * (dt / f).powi(2)).max(DVec3::splat(f64::MIN_POSITIVE))
 }
 
 fn set_box_mass(w: &mut World<SinteringLaw>, k: f64, dt: f64, f: f64) {
-    let m = box_mass(w, k, dt, f);
+    let m = box_mass(stiffness(w).1, k, dt, f);
     if let Some(c) = w.cell.as_mut() {
         c.mass = m;
     }
@@ -350,20 +364,60 @@ fn set_box_mass(w: &mut World<SinteringLaw>, k: f64, dt: f64, f: f64) {
 /// freely sintering contact whose elastic force balances F_s would count as unloaded, and any
 /// imbalance as large.)
 pub fn quasi_static_ratios(w: &World<SinteringLaw>) -> (f64, f64) {
-    let m = w.measure(None);
+    quasi_static_of(w.particles.len(), &[quasi_static_parts(w, &|_| true, &|_| true)])
+}
+
+/// [`quasi_static_ratios`]'s sums over the spheres `sphere` and the pairs `pair`: kinetic and
+/// elastic energy, Σ |F_net|, Σ max(|F|, F_s) and the count of the touching pairs.
+fn quasi_static_parts(w: &World<SinteringLaw>, sphere: &dyn Fn(usize) -> bool, pair: &dyn Fn(usize) -> bool) -> Vec<f64> {
+    let q = w.quasi_static_sums(sphere, pair);
     let law = &w.law;
     let (mut sum, mut nc) = (0.0, 0usize);
     for (k, o) in w.contacts.out.iter().enumerate() {
-        if o.h > 0.0 {
+        if o.h > 0.0 && pair(k) {
             let g = w.pair_geometry(k);
             sum += o.f.length().max(law.sintering_force(&g, &w.contacts.state[k]));
             nc += 1;
         }
     }
-    let n = w.particles.len().max(1) as f64;
-    let net = w.particles.force.iter().map(|f| f.length()).sum::<f64>() / n;
-    let mean_contact = sum / nc.max(1) as f64;
-    (m.kinetic_energy_j / m.elastic_energy_j, if mean_contact > 0.0 { net / mean_contact } else { f64::NAN })
+    vec![q.kinetic, q.elastic, q.net_force, sum, nc as f64]
+}
+
+/// [`quasi_static_ratios`] of `n` spheres from the parts of every rank (in rank order).
+fn quasi_static_of(n: usize, parts: &[Vec<f64>]) -> (f64, f64) {
+    let mut t = [0.0f64; 5];
+    for p in parts {
+        for (a, b) in t.iter_mut().zip(p) {
+            *a += b;
+        }
+    }
+    let [kinetic, elastic, net, sum, nc] = t;
+    let net = net / n.max(1) as f64;
+    let mean_contact = sum / nc.max(1.0);
+    (kinetic / elastic, if mean_contact > 0.0 { net / mean_contact } else { f64::NAN })
+}
+
+/// The mean neck a/r over the sintering contacts from the parts of every rank ([`mean_neck`]'s
+/// sums over each rank's pairs).
+fn mean_neck_spread(w: &World<SinteringLaw>, spread: &Spread<SinteringLaw>, ranks: &dyn Ranks) -> f64 {
+    let parts = spread.partials(w, ranks, |w, _, pair| {
+        let (mut s, mut n) = (0.0, 0.0);
+        for (k, st) in w.contacts.state.iter().enumerate() {
+            if st.sintering != 0.0 && w.contacts.out[k].h > 0.0 && pair(k) {
+                let [i, j] = w.contacts.pairs[k];
+                let (ri, rj) = (w.particles.radius[i as usize], w.particles.radius[j as usize]);
+                s += st.neck / (2.0 * ri * rj / (ri + rj));
+                n += 1.0;
+            }
+        }
+        vec![s, n]
+    });
+    let (s, n) = parts.iter().fold((0.0, 0.0), |a, p| (a.0 + p[0], a.1 + p[1]));
+    if n > 0.0 {
+        s / n
+    } else {
+        0.0
+    }
 }
 
 /// One row of `rve.csv`.
@@ -591,12 +645,15 @@ pub fn cycle_on(
     // is a less stable integration, measured: KE/elastic 4 at q = 0.5)
     let sqrt_q = s.rve.mass_scale_multiplier.sqrt();
     let factor_of = |dt: f64| ((dt * sqrt_q / f).powi(2) * k_est.get() / m_min).max(1.0);
-    // the box masses come from the whole cell's contacts (gathered), and go to every rank
+    // the box's stiffness from every rank's pairs, without a gather
+    let stiffness_now = |w: &World<SinteringLaw>, spread: &Spread<SinteringLaw>| {
+        stiffness_of(w, &spread.partials(w, ranks, |w, _, pair| stiffness_parts(w, pair)))
+    };
+    // the box masses from the whole cell's contacts, to every rank
     let set_step = |w: &mut World<SinteringLaw>, spread: &mut Spread<SinteringLaw>, dt: f64, cold_m: u64| {
         let dt_eff = dt * sqrt_q * cold_m as f64;
         let factor = factor_of(dt) * (cold_m * cold_m) as f64;
-        spread.sync(w, ranks);
-        let mass = box_mass(w, k_est.get(), dt_eff, f);
+        let mass = box_mass(stiffness_now(w, spread).1, k_est.get(), dt_eff, f);
         spread.each(w, |w| {
             w.particles.scale_mass(factor / w.params.mass_scale);
             w.params.mass_scale = factor;
@@ -607,8 +664,7 @@ pub fn cycle_on(
         });
     };
     let set_box = |w: &mut World<SinteringLaw>, spread: &mut Spread<SinteringLaw>| {
-        spread.sync(w, ranks);
-        let mass = box_mass(w, k_est.get(), w.params.dt, f);
+        let mass = box_mass(stiffness_now(w, spread).1, k_est.get(), w.params.dt, f);
         spread.each(w, |w| {
             if let Some(c) = w.cell.as_mut() {
                 c.mass = mass;
@@ -772,9 +828,12 @@ pub fn cycle_on(
         if sintering && temp >= control_from && since_check >= 20 && since_check_s >= CHECK_EVERY_S {
             since_check = 0;
             since_check_s = 0.0;
-            spread.sync(&mut w, ranks);
-            let (ke, ub) = quasi_static_ratios(&w);
-            if spec.path == StressPath::Uniaxial && t_release.is_infinite() && mean_neck(&w).0 >= s.rve.uniaxial_release_neck {
+            // summed over the ranks, without a gather
+            let (ke, ub) = quasi_static_of(n, &spread.partials(&w, ranks, quasi_static_parts));
+            if spec.path == StressPath::Uniaxial
+                && t_release.is_infinite()
+                && mean_neck_spread(&w, &spread, ranks) >= s.rve.uniaxial_release_neck
+            {
                 t_release = t;
                 progress(&format!(
                     "  {}: t = {t:.0} s, a/r ≥ {}: the lateral stress is released",
@@ -782,7 +841,7 @@ pub fn cycle_on(
                     s.rve.uniaxial_release_neck
                 ));
             }
-            let (k_now, _) = stiffness(&w);
+            let (k_now, _) = stiffness_now(&w, &spread);
             let stiffer = k_now > k_est.get();
             if stiffer {
                 k_est.set(1.25 * k_now);
