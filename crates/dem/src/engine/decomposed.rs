@@ -241,9 +241,11 @@ struct RankWorld<L: ContactLaw> {
     send: Vec<Vec<u32>>,
     /// `recv[r]`: local indices of the ghosts rank r owns, by increasing id.
     recv: Vec<Vec<u32>>,
-    /// By pair: the lower id's sphere is owned here, so the pair's virial is this rank's share of
-    /// the box's stress (a periodic world; each pair counted on one rank).
+    /// By pair: the lower id's sphere is owned here, so the pair's quantities (its virial, its
+    /// share of a sum) are this rank's to count (each pair counted on one rank).
     counted: Vec<bool>,
+    /// The pairs not counted here (cross pairs whose lower id is a ghost), increasing.
+    uncounted: Vec<u32>,
     rebuilds: u64,
     migrations: u64,
     /// A rebuild is due at the next step: an owner's sphere drifted beyond the list's trigger (any
@@ -295,6 +297,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             send: Vec::new(),
             recv: Vec::new(),
             counted: Vec::new(),
+            uncounted: Vec::new(),
             rebuilds: 0,
             migrations: 0,
             rebuild_due: false,
@@ -414,10 +417,10 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         // the ghosts' kinematics after every step, the last one's too: a later chunk may evaluate
         // forces before it steps (after an expansion), and the damping reads the ghosts'
         // velocities (without them the thermal cycle drifted from one rank's by 3e-5 in density)
+        self.w.times.particles += t3.elapsed();
         let (total, far) = self.forward(ranks, Some(mine), far);
         self.apply(total);
         self.rebuild_due = far;
-        self.w.times.particles += t3.elapsed();
     }
 
     /// The ghosts' positions, velocities and angular velocities from their owners (after the
@@ -551,6 +554,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
                 self.owned[if p.id[a] < p.id[b] { a } else { b }]
             })
             .collect();
+        self.uncounted = (0..self.counted.len() as u32).filter(|&k| !self.counted[k as usize]).collect();
         if let Some(reach) = self.w.cell.as_ref().map(|c| c.list_reach) {
             let most = ranks.gather_all(&[reach]).iter().map(|m| m[0]).fold(reach, f64::max);
             if let Some(c) = self.w.cell.as_mut() {
@@ -578,7 +582,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
     /// counts.
     fn sums(&self) -> Sums {
         let punch: f64 = (0..self.owned.len()).filter(|&i| self.owned[i]).map(|i| self.w.wall_out[i].punch.z).sum();
-        let v = self.w.virial_of(&self.counted);
+        let v = self.w.virial_without(&self.uncounted);
         [punch, v[0], v[1], v[2], v[3], v[4], v[5]]
     }
 

@@ -480,25 +480,27 @@ impl<L: ContactLaw> World<L> {
         c.stress = [[v[0] * inv, v[3] * inv, v[4] * inv], [v[3] * inv, v[1] * inv, v[5] * inv], [v[4] * inv, v[5] * inv, v[2] * inv]];
     }
 
-    /// The virial Σ sym(d ⊗ f) of the pairs k with `counted(k)`, in pair order, from the last
-    /// pair stage's branch vectors and forces (periodic worlds; zero in a die): a rank's share of
-    /// the box's stress.
-    pub(crate) fn virial_of(&self, counted: &[bool]) -> [f64; 6] {
+    /// The virial Σ sym(d ⊗ f) of every pair but the pairs `left_out`, from the last particle
+    /// stage's block sums and the pair stage's branch vectors and forces (periodic worlds; zero in
+    /// a die): a rank's share of the box's stress, leaving out the cross pairs another rank counts.
+    pub(crate) fn virial_without(&self, left_out: &[u32]) -> [f64; 6] {
         let mut v = [0.0f64; 6];
         if self.cell.is_none() {
             return v;
         }
-        for (k, (&d, o)) in self.branch.iter().zip(&self.contacts.out).enumerate() {
-            if !counted[k] {
-                continue;
+        for b in &self.stress_blocks {
+            for k in 0..6 {
+                v[k] += b[k];
             }
-            let f = o.f;
-            v[0] += d.x * f.x;
-            v[1] += d.y * f.y;
-            v[2] += d.z * f.z;
-            v[3] += 0.5 * (d.x * f.y + d.y * f.x);
-            v[4] += 0.5 * (d.x * f.z + d.z * f.x);
-            v[5] += 0.5 * (d.y * f.z + d.z * f.y);
+        }
+        for &k in left_out {
+            let (d, f) = (self.branch[k as usize], self.contacts.out[k as usize].f);
+            v[0] -= d.x * f.x;
+            v[1] -= d.y * f.y;
+            v[2] -= d.z * f.z;
+            v[3] -= 0.5 * (d.x * f.y + d.y * f.x);
+            v[4] -= 0.5 * (d.x * f.z + d.z * f.x);
+            v[5] -= 0.5 * (d.y * f.z + d.z * f.y);
         }
         v
     }

@@ -576,6 +576,10 @@ pub struct RveSummary {
     /// The ranks the run was spread over (1: one process).
     #[serde(default = "one_rank")]
     pub ranks: usize,
+    /// Seconds in each stage of the steps (rank 0's, on several ranks): pairs, particles,
+    /// neighbour lists, the box's servo, the ranks' messages.
+    #[serde(default)]
+    pub stage_times: serde_json::Value,
 }
 
 fn one_rank() -> usize {
@@ -939,6 +943,7 @@ pub fn cycle_on(
         ended_early_s: ended.as_ref().map(|e| e.0),
         ended_early: ended.map(|e| e.1),
         ranks: ranks.size(),
+        stage_times: w.times.as_json(),
     };
     if root {
         write_json(&out_dir.join("summary.json"), &summary)?;
