@@ -362,7 +362,6 @@ pub fn from_bytes<L: ContactLaw>(bytes: &[u8], law: L) -> Result<(World<L>, serd
     w.contacts.first = first;
     w.contacts.second_off = second_off;
     w.contacts.second = second;
-    w.contacts.derive_second_order();
     let ws = r.vf()?;
     if ws.len() != n * crate::engine::walls::N_WALLS * words {
         return Err("wall state size mismatch".into());

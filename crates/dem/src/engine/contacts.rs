@@ -23,11 +23,6 @@ pub struct ContactStore<S> {
     /// Pairs with i as second member: `second[second_off[i]..second_off[i + 1]]` (pair indices).
     pub second_off: Vec<u32>,
     pub second: Vec<u32>,
-    /// For pair k, its slot m in the second-member lists (`second[m] == k`).
-    pub second_slot: Vec<u32>,
-    /// A copy of `out` in second-member order (`out2[m] == out[second[m]]`), so that both
-    /// per-particle sums read consecutive memory.
-    pub out2: Vec<PairOut>,
 }
 
 impl<S: ContactState> Default for ContactStore<S> {
@@ -40,23 +35,11 @@ impl<S: ContactState> Default for ContactStore<S> {
             first: vec![0],
             second_off: vec![0],
             second: Vec::new(),
-            second_slot: Vec::new(),
-            out2: Vec::new(),
         }
     }
 }
 
 impl<S: ContactState> ContactStore<S> {
-    /// Rebuilds `second_slot` and `out2` from `second` and `out` (after loading a checkpoint).
-    pub fn derive_second_order(&mut self) {
-        let mut slot = vec![0u32; self.pairs.len()];
-        for (m, &k) in self.second.iter().enumerate() {
-            slot[k as usize] = m as u32;
-        }
-        self.second_slot = slot;
-        self.out2 = self.second.iter().map(|&k| self.out[k as usize]).collect();
-    }
-
     pub fn len(&self) -> usize {
         self.pairs.len()
     }
@@ -128,12 +111,6 @@ impl<S: ContactState> ContactStore<S> {
             *s += 1;
         }
         self.out = vec![PairOut::default(); pairs.len()];
-        self.out2 = vec![PairOut::default(); pairs.len()];
-        let mut slot = vec![0u32; pairs.len()];
-        for (m, &k) in second.iter().enumerate() {
-            slot[k as usize] = m as u32;
-        }
-        self.second_slot = slot;
         // carried states count as live so that they are reset if the pair does not interact
         self.live = state.iter().map(|s: &S| !s.is_fresh() as u8).collect();
         self.pairs = pairs;

@@ -670,7 +670,6 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             c.out[k] = e.1;
             c.live[k] = e.2;
         }
-        c.derive_second_order();
         whole.die = self.w.die.clone();
         whole.cell = self.w.cell.clone();
         whole.time = self.w.time;

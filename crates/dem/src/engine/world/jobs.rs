@@ -88,11 +88,10 @@ pub(super) struct ContactViews<S> {
     pub(super) pairs: Shared<[u32; 2]>,
     pub(super) state: Shared<S>,
     pub(super) out: Shared<PairOut>,
-    pub(super) out2: Shared<PairOut>,
     pub(super) live: Shared<u8>,
-    pub(super) slot: Shared<u32>,
     pub(super) first: Shared<u32>,
     pub(super) second_off: Shared<u32>,
+    pub(super) second: Shared<u32>,
 }
 impl<S> Clone for ContactViews<S> {
     fn clone(&self) -> Self {
@@ -107,11 +106,10 @@ impl<S> ContactViews<S> {
             pairs: Shared::of(&mut c.pairs),
             state: Shared::of(&mut c.state),
             out: Shared::of(&mut c.out),
-            out2: Shared::of(&mut c.out2),
             live: Shared::of(&mut c.live),
-            slot: Shared::of(&mut c.second_slot),
             first: Shared::of(&mut c.first),
             second_off: Shared::of(&mut c.second_off),
+            second: Shared::of(&mut c.second),
         }
     }
 }
@@ -200,10 +198,10 @@ impl<L: ContactLaw> PairJob<L> {
         let ctx = self.ctx;
         let max_gap = law.max_gap();
         let (p, c) = (&self.p, &self.c);
-        let (pos, rad, pairs, slot) = (p.pos.slice(), p.radius.slice(), c.pairs.slice(), c.slot.slice());
+        let (pos, rad, pairs) = (p.pos.slice(), p.radius.slice(), c.pairs.slice());
         let view =
             PairView { pos, vel: p.vel.slice(), omega: p.omega.slice(), radius: rad, mass: p.mass.slice(), material: p.material.slice() };
-        let (state, out, out2, live) = (c.state, c.out, c.out2, c.live);
+        let (state, out, live) = (c.state, c.out, c.live);
         let PairScratch { touch, ij, st, po } = scratch;
         let mut lo = r.start;
         while lo < r.end {
@@ -225,7 +223,6 @@ impl<L: ContactLaw> PairJob<L> {
                     *lv = t as u8;
                     if !t {
                         *out.at(k) = PairOut::default();
-                        *out2.at(*slot.get_unchecked(k) as usize) = PairOut::default();
                         *state.at(k) = L::State::default();
                     }
                 }
@@ -241,7 +238,6 @@ impl<L: ContactLaw> PairJob<L> {
                 let k = k as usize;
                 *state.at(k) = *st.get_unchecked(m);
                 *out.at(k) = *po.get_unchecked(m);
-                *out2.at(*slot.get_unchecked(k) as usize) = *po.get_unchecked(m);
             }
             lo = hi;
         }
@@ -262,8 +258,8 @@ impl<L: ContactLaw> PairJob<L> {
         let (p, c) = (&self.p, &self.c);
         let (pos, vel, om, rad, mass, mat) =
             (p.pos.slice(), p.vel.slice(), p.omega.slice(), p.radius.slice(), p.mass.slice(), p.material.slice());
-        let (pairs, slot) = (c.pairs.slice(), c.slot.slice());
-        let (state, out, out2, live) = (c.state, c.out, c.out2, c.live);
+        let pairs = c.pairs.slice();
+        let (state, out, live) = (c.state, c.out, c.live);
         for k in r {
             let [i, j] = *pairs.get_unchecked(k);
             let (i, j) = (i as usize, j as usize);
@@ -277,7 +273,6 @@ impl<L: ContactLaw> PairJob<L> {
                 *lv = t as u8;
                 if !t {
                     *out.at(k) = PairOut::default();
-                    *out2.at(*slot.get_unchecked(k) as usize) = PairOut::default();
                     *state.at(k) = L::State::default();
                 }
             }
@@ -311,7 +306,6 @@ impl<L: ContactLaw> PairJob<L> {
             let cf = law.force(&g, state.at(k), &ctx);
             let po = PairOut { f: cf.on_i(n), c: n.cross(cf.tangential), h };
             *out.at(k) = po;
-            *out2.at(*slot.get_unchecked(k) as usize) = po;
         }
     }
 }
@@ -372,7 +366,7 @@ impl<L: ContactLaw> ParticleJob<L> {
         let (dt, half, skin2, gscale) = (self.dt, 0.5 * self.dt, self.skin2, self.gscale);
         let (zb, rc, wall_mat, punch) = (self.bottom_z, self.die_radius, self.wall_mat, self.punch);
         let (p, c) = (&self.p, &self.c);
-        let (first, second_off, out, out2) = (c.first.slice(), c.second_off.slice(), c.out.slice(), c.out2.slice());
+        let (first, second_off, second, out) = (c.first.slice(), c.second_off.slice(), c.second.slice(), c.out.slice());
         let (rad, mass, im, ii, mat) = (p.radius.slice(), p.mass.slice(), p.inv_mass.slice(), p.inv_inertia.slice(), p.material.slice());
         let refp = self.ref_pos.slice();
         let (pos, vel, om, force, torque) = (p.pos, p.vel, p.omega, p.force, p.torque);
@@ -405,7 +399,7 @@ impl<L: ContactLaw> ParticleJob<L> {
                 }
             }
             for m in *second_off.get_unchecked(i)..*second_off.get_unchecked(i + 1) {
-                let o = out2.get_unchecked(m as usize);
+                let o = out.get_unchecked(*second.get_unchecked(m as usize) as usize);
                 f2 -= o.f;
                 t2 += (ri - o.h) * o.c;
             }
