@@ -17,9 +17,9 @@
 //! | n | payload |
 
 use crate::error::InputError;
-use crate::io::atomic_write;
 use serde::Serialize;
 use sha2::{Digest, Sha256};
+use std::io::Write;
 use std::path::Path;
 
 const MAGIC: &[u8; 16] = b"SINTERSCALE-CKPT";
@@ -72,7 +72,15 @@ impl Checkpoint {
     }
 
     pub fn to_bytes(&self) -> Vec<u8> {
-        let mut b = Vec::with_capacity(self.payload.len() + 128);
+        let mut b = self.header();
+        b.extend_from_slice(&self.payload);
+        b
+    }
+
+    /// The container's bytes before the payload (magic, versions, kind, config hash, payload
+    /// length and checksum).
+    fn header(&self) -> Vec<u8> {
+        let mut b = Vec::with_capacity(256);
         b.extend_from_slice(MAGIC);
         b.extend_from_slice(&VERSION.to_le_bytes());
         b.extend_from_slice(&(self.kind.len() as u64).to_le_bytes());
@@ -81,7 +89,6 @@ impl Checkpoint {
         b.extend_from_slice(&self.config_hash.0);
         b.extend_from_slice(&(self.payload.len() as u64).to_le_bytes());
         b.extend_from_slice(&Sha256::digest(&self.payload));
-        b.extend_from_slice(&self.payload);
         b
     }
 
@@ -130,7 +137,13 @@ impl Checkpoint {
     /// in the environment the process aborts (stops at once, as a SIGKILL would) right after its
     /// N-th checkpoint, so that a test can interrupt a run at a known point and resume it.
     pub fn write(&self, path: &Path) -> Result<(), InputError> {
-        atomic_write(path, &self.to_bytes())?;
+        // the header, then the payload from where it is: no second copy of a payload that may be
+        // hundreds of MB (a million spheres)
+        let mut f = crate::io::AtomicFile::create(path)?;
+        let fail = |e: std::io::Error| InputError::Write { path: path.to_path_buf(), source: e };
+        f.write_all(&self.header()).map_err(fail)?;
+        f.write_all(&self.payload).map_err(fail)?;
+        f.commit()?;
         static WRITTEN: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
         let k = WRITTEN.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
         if let Some(n) = std::env::var("SINTERSCALE_TEST_ABORT_AFTER_CHECKPOINTS").ok().and_then(|v| v.parse::<u64>().ok()) {

@@ -119,11 +119,15 @@ impl R<'_> {
 
 /// Serialises the world (and `extra`, a caller's own JSON, e.g. the process stage) to bytes.
 pub fn to_bytes<L: ContactLaw>(w: &World<L>, extra: &serde_json::Value) -> Vec<u8> {
-    let mut o = W::default();
+    // reserved at its size (an upper bound), so that a large world's payload is not copied
+    // while it grows (a million spheres: ~700 MB)
+    let extra = extra.to_string();
+    let (n, np, sw) = (w.particles.len(), w.contacts.len(), 8 * L::State::WORDS);
+    let mut o = W(Vec::with_capacity(4096 + extra.len() + n * (296 + 3 * sw) + np * (80 + sw)));
     o.0.extend_from_slice(MAGIC);
     o.str(w.law.name());
     o.u32(L::State::WORDS as u32);
-    o.str(&extra.to_string());
+    o.str(&extra);
     let p = &w.particles;
     o.vv(&p.pos);
     o.vv(&p.vel);
