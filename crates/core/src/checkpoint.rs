@@ -80,16 +80,7 @@ impl Checkpoint {
     /// The container's bytes before the payload (magic, versions, kind, config hash, payload
     /// length and checksum).
     fn header(&self) -> Vec<u8> {
-        let mut b = Vec::with_capacity(256);
-        b.extend_from_slice(MAGIC);
-        b.extend_from_slice(&VERSION.to_le_bytes());
-        b.extend_from_slice(&(self.kind.len() as u64).to_le_bytes());
-        b.extend_from_slice(self.kind.as_bytes());
-        b.extend_from_slice(&self.payload_version.to_le_bytes());
-        b.extend_from_slice(&self.config_hash.0);
-        b.extend_from_slice(&(self.payload.len() as u64).to_le_bytes());
-        b.extend_from_slice(&Sha256::digest(&self.payload));
-        b
+        header(&self.kind, self.payload_version, self.config_hash, self.payload.len() as u64, Sha256::digest(&self.payload).into())
     }
 
     /// Parses a container holding a payload of `kind`; refuses another kind, a truncated file and
@@ -144,13 +135,7 @@ impl Checkpoint {
         f.write_all(&self.header()).map_err(fail)?;
         f.write_all(&self.payload).map_err(fail)?;
         f.commit()?;
-        static WRITTEN: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-        let k = WRITTEN.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
-        if let Some(n) = std::env::var("SINTERSCALE_TEST_ABORT_AFTER_CHECKPOINTS").ok().and_then(|v| v.parse::<u64>().ok()) {
-            if k >= n {
-                std::process::abort();
-            }
-        }
+        abort_after_checkpoints();
         Ok(())
     }
 
@@ -170,6 +155,91 @@ impl Checkpoint {
                 &self.config_hash.to_hex()[..12],
                 &expected.to_hex()[..12]
             ))
+        }
+    }
+}
+
+fn header(kind: &str, payload_version: u32, config_hash: ConfigHash, len: u64, digest: [u8; 32]) -> Vec<u8> {
+    let mut b = Vec::with_capacity(128 + kind.len());
+    b.extend_from_slice(MAGIC);
+    b.extend_from_slice(&VERSION.to_le_bytes());
+    b.extend_from_slice(&(kind.len() as u64).to_le_bytes());
+    b.extend_from_slice(kind.as_bytes());
+    b.extend_from_slice(&payload_version.to_le_bytes());
+    b.extend_from_slice(&config_hash.0);
+    b.extend_from_slice(&len.to_le_bytes());
+    b.extend_from_slice(&digest);
+    b
+}
+
+/// A sink that only counts and hashes what is written to it.
+#[derive(Default)]
+struct Digesting {
+    hasher: Sha256,
+    len: u64,
+}
+
+impl Write for Digesting {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.hasher.update(buf);
+        self.len += buf.len() as u64;
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// Writes a checkpoint container atomically with a payload that `payload` writes, without
+/// holding the payload in memory (a DEM world of a million spheres is ~700 MB of payload): it is
+/// written twice, first to a digest (its length and checksum, which the header holds), then to
+/// the file. `payload` must write the same bytes both times. The file is [`Checkpoint::write`]'s.
+pub fn write_streamed(
+    path: &Path,
+    kind: &str,
+    payload_version: u32,
+    config_hash: ConfigHash,
+    payload: &dyn Fn(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<(), InputError> {
+    let fail = |e: std::io::Error| InputError::Write { path: path.to_path_buf(), source: e };
+    let mut d = Digesting::default();
+    payload(&mut d).map_err(fail)?;
+    let mut f = crate::io::AtomicFile::create(path)?;
+    f.write_all(&header(kind, payload_version, config_hash, d.len, d.hasher.finalize().into())).map_err(fail)?;
+    let mut counted = Counting { inner: &mut f, len: 0 };
+    payload(&mut counted).map_err(fail)?;
+    if counted.len != d.len {
+        return Err(fail(std::io::Error::other("the checkpoint's payload changed between its two passes")));
+    }
+    f.commit()?;
+    abort_after_checkpoints();
+    Ok(())
+}
+
+struct Counting<'a, T: Write> {
+    inner: &'a mut T,
+    len: u64,
+}
+
+impl<T: Write> Write for Counting<'_, T> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.len += n as u64;
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+/// The test hook `SINTERSCALE_TEST_ABORT_AFTER_CHECKPOINTS=N`: the process aborts after its N-th
+/// checkpoint (an interrupted run, for the resume tests).
+fn abort_after_checkpoints() {
+    static WRITTEN: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let k = WRITTEN.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+    if let Some(n) = std::env::var("SINTERSCALE_TEST_ABORT_AFTER_CHECKPOINTS").ok().and_then(|v| v.parse::<u64>().ok()) {
+        if k >= n {
+            std::process::abort();
         }
     }
 }
@@ -199,5 +269,33 @@ mod tests {
         assert!(c.check_config(&h).is_ok() && c.check_config(&ConfigHash::NONE).is_ok());
         assert!(c.check_config(&ConfigHash::of_bytes(b"steps = 11\n")).unwrap_err().contains("another config"));
         assert_eq!(ConfigHash::of_value(&[1, 2]), ConfigHash::of_bytes(b"[1,2]"));
+    }
+
+    /// A streamed checkpoint is the file of the payload written whole, and a payload that does
+    /// not write the same bytes twice is refused, leaving no file.
+    #[test]
+    fn a_streamed_checkpoint_is_the_whole_ones_file() {
+        let d = tempfile::tempdir().unwrap();
+        let h = ConfigHash::of_bytes(b"steps = 10\n");
+        let payload: Vec<u8> = (0..100_000u32).map(|k| (k * 7 % 251) as u8).collect();
+        Checkpoint::new("dem", 2, h, payload.clone()).write(&d.path().join("whole.bin")).unwrap();
+        write_streamed(&d.path().join("streamed.bin"), "dem", 2, h, &|out| {
+            for c in payload.chunks(333) {
+                out.write_all(c)?;
+            }
+            Ok(())
+        })
+        .unwrap();
+        let (a, b) = (std::fs::read(d.path().join("whole.bin")).unwrap(), std::fs::read(d.path().join("streamed.bin")).unwrap());
+        assert!(a == b, "the same bytes");
+        assert_eq!(Checkpoint::read(&d.path().join("streamed.bin"), "dem").unwrap().payload, payload);
+        let calls = std::cell::Cell::new(0);
+        let e = write_streamed(&d.path().join("changing.bin"), "dem", 2, h, &|out| {
+            calls.set(calls.get() + 1);
+            out.write_all(&payload[..1000 * calls.get()])
+        })
+        .unwrap_err();
+        assert!(e.to_string().contains("changed between its two passes"), "{e}");
+        assert!(!d.path().join("changing.bin").exists());
     }
 }

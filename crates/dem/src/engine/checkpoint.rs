@@ -13,24 +13,36 @@ use crate::laws::{ContactLaw, ContactState};
 use glam::DVec3;
 use sinterscale_core::checkpoint::{Checkpoint, ConfigHash};
 use sinterscale_core::InputError;
+use std::io::Write;
 use std::path::Path;
 
 const MAGIC: &[u8; 16] = b"SINTERSCALE-DEM2";
 
-#[derive(Default)]
-struct W(Vec<u8>);
-impl W {
+/// The payload's writer: little-endian words into any sink; the first error is kept (and the
+/// rest of the writes skipped) so that the encoder reads as a list of fields.
+struct W<'a> {
+    out: &'a mut dyn Write,
+    err: Option<std::io::Error>,
+}
+impl W<'_> {
+    fn bytes(&mut self, b: &[u8]) {
+        if self.err.is_none() {
+            if let Err(e) = self.out.write_all(b) {
+                self.err = Some(e);
+            }
+        }
+    }
     fn u8(&mut self, v: u8) {
-        self.0.push(v);
+        self.bytes(&[v]);
     }
     fn u32(&mut self, v: u32) {
-        self.0.extend_from_slice(&v.to_le_bytes());
+        self.bytes(&v.to_le_bytes());
     }
     fn u64(&mut self, v: u64) {
-        self.0.extend_from_slice(&v.to_le_bytes());
+        self.bytes(&v.to_le_bytes());
     }
     fn f64(&mut self, v: f64) {
-        self.0.extend_from_slice(&v.to_le_bytes());
+        self.bytes(&v.to_le_bytes());
     }
     fn v3(&mut self, v: DVec3) {
         self.f64(v.x);
@@ -39,7 +51,7 @@ impl W {
     }
     fn str(&mut self, s: &str) {
         self.u64(s.len() as u64);
-        self.0.extend_from_slice(s.as_bytes());
+        self.bytes(s.as_bytes());
     }
     fn vf(&mut self, v: &[f64]) {
         self.u64(v.len() as u64);
@@ -119,15 +131,22 @@ impl R<'_> {
 
 /// Serialises the world (and `extra`, a caller's own JSON, e.g. the process stage) to bytes.
 pub fn to_bytes<L: ContactLaw>(w: &World<L>, extra: &serde_json::Value) -> Vec<u8> {
-    // reserved at its size (an upper bound), so that a large world's payload is not copied
-    // while it grows (a million spheres: ~700 MB)
+    // reserved at its size (an upper bound), so that the payload is not copied while it grows
     let extra = extra.to_string();
     let (n, np, sw) = (w.particles.len(), w.contacts.len(), 8 * L::State::WORDS);
-    let mut o = W(Vec::with_capacity(4096 + extra.len() + n * (296 + 3 * sw) + np * (80 + sw)));
-    o.0.extend_from_slice(MAGIC);
+    let mut b = Vec::with_capacity(4096 + extra.len() + n * (296 + 3 * sw) + np * (80 + sw));
+    write_payload(w, &extra, &mut b).expect("writing to memory");
+    b
+}
+
+/// Writes the payload of [`to_bytes`] (with `extra` as JSON text) into `out`.
+fn write_payload<L: ContactLaw>(w: &World<L>, extra: &str, out: &mut dyn Write) -> std::io::Result<()> {
+    let mut buffered = std::io::BufWriter::with_capacity(1 << 16, out);
+    let mut o = W { out: &mut buffered, err: None };
+    o.bytes(MAGIC);
     o.str(w.law.name());
     o.u32(L::State::WORDS as u32);
-    o.str(&extra);
+    o.str(extra);
     let p = &w.particles;
     o.vv(&p.pos);
     o.vv(&p.vel);
@@ -234,15 +253,20 @@ pub fn to_bytes<L: ContactLaw>(w: &World<L>, extra: &serde_json::Value) -> Vec<u
         o.v3(c.ref_lengths);
         o.f64(c.list_reach);
     }
-    o.0
+    if let Some(e) = o.err.take() {
+        return Err(e);
+    }
+    buffered.flush()
 }
 
 const KIND: &str = "dem";
 const PAYLOAD_VERSION: u32 = 2;
 
-/// Writes a checkpoint atomically, with the hash of the config the run was made with.
+/// Writes a checkpoint atomically, with the hash of the config the run was made with. The payload
+/// goes to the file as it is encoded (twice: its checksum first), never whole in memory.
 pub fn save<L: ContactLaw>(path: &Path, w: &World<L>, extra: &serde_json::Value, config: ConfigHash) -> Result<(), InputError> {
-    Checkpoint::new(KIND, PAYLOAD_VERSION, config, to_bytes(w, extra)).write(path)
+    let extra = extra.to_string();
+    sinterscale_core::checkpoint::write_streamed(path, KIND, PAYLOAD_VERSION, config, &|out| write_payload(w, &extra, out))
 }
 
 /// Reads a checkpoint into a world with the contact law `law` (which must be the law that wrote
