@@ -35,14 +35,4 @@ for rep in $(seq 1 "$REPS"); do
   par+=("$(run mpi2 "$rep")")
   echo "rep $rep: one rank ${ser[-1]}; 2 ranks ${par[-1]} (wall_s elapsed_s final_density)" >&2
 done
-python3 - "$(printf '%s;' "${ser[@]}")" "$(printf '%s;' "${par[@]}")" <<'PY'
-import statistics as st, sys
-rows = lambda a: [[float(x) for x in r.split()] for r in a.split(';') if r.strip()]
-s, p = rows(sys.argv[1]), rows(sys.argv[2])
-for k, name in [(0, "stepping wall"), (1, "elapsed")]:
-    a, b = [r[k] for r in s], [r[k] for r in p]
-    ratios = [x / y for x, y in zip(a, b)]
-    print(f"{name}: one rank median {st.median(a):.2f} s, 2 ranks median {st.median(b):.2f} s, speed-up median "
-          f"{st.median(ratios):.2f} (per repetition: " + ", ".join(f"{r:.2f}" for r in ratios) + ")")
-print("final relative density: one rank " + ", ".join(f"{r[2]:.6f}" for r in s) + "; 2 ranks " + ", ".join(f"{r[2]:.6f}" for r in p))
-PY
+summarise "stepping wall" "elapsed" "final relative density" "$(printf '%s;' "${ser[@]}")" "$(printf '%s;' "${par[@]}")"

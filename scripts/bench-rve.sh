@@ -42,14 +42,4 @@ for rep in $(seq 1 "$REPS"); do
   par+=("$(run mpi2 "$rep")")
   echo "rep $rep: one rank ${ser[-1]}; 2 ranks ${par[-1]} (cycle_wall_s elapsed_s density_end_of_hold)" >&2
 done
-python3 - "$(printf '%s;' "${ser[@]}")" "$(printf '%s;' "${par[@]}")" <<'PY'
-import statistics as st, sys
-rows = lambda a: [[float(x) for x in r.split()] for r in a.split(';') if r.strip()]
-s, p = rows(sys.argv[1]), rows(sys.argv[2])
-for k, name in [(0, "cycle wall"), (1, "elapsed")]:
-    a, b = [r[k] for r in s], [r[k] for r in p]
-    ratios = [x / y for x, y in zip(a, b)]
-    print(f"{name}: one rank median {st.median(a):.2f} s, 2 ranks median {st.median(b):.2f} s, speed-up median "
-          f"{st.median(ratios):.2f} (per repetition: " + ", ".join(f"{r:.2f}" for r in ratios) + ")")
-print("density at the end of the hold: one rank " + ", ".join(f"{r[2]:.6f}" for r in s) + "; 2 ranks " + ", ".join(f"{r[2]:.6f}" for r in p))
-PY
+summarise "cycle wall" "elapsed" "density at the end of the hold" "$(printf '%s;' "${ser[@]}")" "$(printf '%s;' "${par[@]}")"

@@ -2,11 +2,12 @@
 //! whose contacts cross the box's faces, under a prescribed strain rate; bit-for-bit results for
 //! 1 and 2 threads and across a checkpoint; a stress-controlled box reaches its target.
 
+mod common;
+
 use glam::DVec3;
 use sinterscale_dem::engine::cell::{AxisControl, PeriodicCell};
 use sinterscale_dem::laws::{beta_liggghts, DampingModel, ElasticMaterial, HertzMindlin};
-use sinterscale_dem::packing::random_periodic;
-use sinterscale_dem::{distribution::SizeDistribution, Particles, World, WorldParams};
+use sinterscale_dem::{Particles, World, WorldParams};
 
 const NIAL: ElasticMaterial = ElasticMaterial { youngs_modulus: 188e9, poisson_ratio: 0.31, density: 5910.0 };
 
@@ -84,19 +85,7 @@ fn love_weber_stress_of_a_lattice_across_the_periodic_boundary() {
 /// a strain rate on z): 1 and 2 threads give the same bits (the team's path, ≥ 64 steps), and a
 /// checkpoint in the middle resumes bit for bit.
 fn gas(seed: u64) -> World<HertzMindlin> {
-    let dist = SizeDistribution::Normal { mean: 4e-6, std: 0.4e-6, min: 3e-6, max: 5e-6 };
-    let n = 400;
-    let edge = (n as f64 * 4.0 / 3.0 * std::f64::consts::PI * 4e-6f64.powi(3) * 1.05 / 0.45).cbrt();
-    let pk = random_periodic(n, &dist, edge, seed).unwrap();
-    let mut p = Particles::new();
-    for (x, r) in pk.centres.iter().zip(&pk.radii) {
-        p.push(*x, *r, NIAL.density, 0);
-    }
-    let mut cell = PeriodicCell::new(DVec3::splat(edge));
-    cell.control = [AxisControl::Stress(-2e6), AxisControl::Stress(-2e6), AxisControl::StrainRate(-5e4)];
-    cell.mass = DVec3::splat(1e-9);
-    let law = HertzMindlin::single(NIAL, 0.3, 0.5, DampingModel::ExactRestitution);
-    World::periodic(p, cell, law, WorldParams { dt: 2e-10, gravity: DVec3::ZERO, skin: 0.8e-6, mass_scale: 100.0 })
+    common::periodic_gas(seed, 1.0, -5e4, 100.0)
 }
 
 fn state_bytes(w: &World<HertzMindlin>) -> Vec<u8> {

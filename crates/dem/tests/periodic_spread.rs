@@ -4,18 +4,15 @@
 //! this process (`sinterscale_core::ranks::Local`, the collectives MPI gives `sinter` under
 //! mpirun), against the whole world run on one rank.
 
+mod common;
+
 use glam::DVec3;
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use sinterscale_core::ranks::{Local, Ranks};
-use sinterscale_dem::engine::cell::{AxisControl, PeriodicCell};
 use sinterscale_dem::engine::checkpoint;
 use sinterscale_dem::engine::decomposed::Spread;
-use sinterscale_dem::laws::{DampingModel, ElasticMaterial, HertzMindlin};
-use sinterscale_dem::packing::random_periodic;
-use sinterscale_dem::{distribution::SizeDistribution, Particles, World, WorldParams};
-
-const NIAL: ElasticMaterial = ElasticMaterial { youngs_modulus: 188e9, poisson_ratio: 0.31, density: 5910.0 };
+use sinterscale_dem::{HertzMindlin, World};
 
 /// The periodic gas of tests/periodic.rs, stretched by 1.2 along x (the cut axis) and stirred: 400
 /// spheres of 3–5 µm at random velocities of up to 5 m/s (true masses: the largest impact's
@@ -23,27 +20,12 @@ const NIAL: ElasticMaterial = ElasticMaterial { youngs_modulus: 188e9, poisson_r
 /// stress-controlled edges (σ = −2 MPa on x and y) and a strain rate on z. The spheres fly across
 /// the cuts and the box's faces and collide.
 fn gas(seed: u64) -> World<HertzMindlin> {
-    let dist = SizeDistribution::Normal { mean: 4e-6, std: 0.4e-6, min: 3e-6, max: 5e-6 };
-    let n = 400;
-    let edge = (n as f64 * 4.0 / 3.0 * std::f64::consts::PI * 4e-6f64.powi(3) * 1.05 / 0.45).cbrt();
-    let pk = random_periodic(n, &dist, edge, seed).unwrap();
-    let mut p = Particles::new();
-    for (x, r) in pk.centres.iter().zip(&pk.radii) {
-        p.push(*x, *r, NIAL.density, 0);
-    }
-    // a longer edge along x: the cut axis
-    let mut cell = PeriodicCell::new(DVec3::new(1.2 * edge, edge, edge));
-    for x in p.pos.iter_mut() {
-        x.x *= 1.2;
-    }
+    let mut w = common::periodic_gas(seed, 1.2, -1e5, 1.0);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    for v in p.vel.iter_mut() {
+    for v in w.particles.vel.iter_mut() {
         *v = 5.0 * DVec3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)) / 3f64.sqrt();
     }
-    cell.control = [AxisControl::Stress(-2e6), AxisControl::Stress(-2e6), AxisControl::StrainRate(-1e5)];
-    cell.mass = DVec3::splat(1e-9);
-    let law = HertzMindlin::single(NIAL, 0.3, 0.5, DampingModel::ExactRestitution);
-    World::periodic(p, cell, law, WorldParams { dt: 2e-10, gravity: DVec3::ZERO, skin: 0.8e-6, mass_scale: 1.0 })
+    w
 }
 
 fn copy(w: &World<HertzMindlin>) -> World<HertzMindlin> {

@@ -3,6 +3,8 @@
 //! servo's tolerance while it densifies; the hydrostatic path shrinks equally along the three
 //! axes (a long test); the config's errors name the key. (`cargo test --release -p sinterscale-dem --test rve`)
 
+mod common;
+
 use sinterscale_core::io::Table;
 use sinterscale_dem::process::rve::{cycle, pack, RveRunSpec, RveSection, RveSetup, StressPath, COLUMNS};
 use std::path::{Path, PathBuf};
@@ -14,33 +16,9 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-/// A die config whose particles, contact and cycle the RVE takes (the die itself is not used).
-fn die_config(dir: &Path) -> PathBuf {
-    let text = r#"format_version = 1
-title = "RVE test"
-[die]
-radius_m = 25e-6
-[particles]
-count = 150
-seed = 5
-distribution = { kind = "normal", mean_m = 4e-6, std_m = 0.4e-6 }
-[time]
-mass_scale = 100.0
-skin_m = 1.6e-6
-[press]
-pressure_pa = 30e6
-steps = 100
-[sinter]
-temperature_schedule = [[0.0, 293.0], [60.0, 1673.0], [660.0, 1673.0]]
-"#;
-    let p = dir.join("die.toml");
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
 fn setup(dir: &Path, particles: usize) -> RveSetup {
     let rve = RveSection { particles, packing_friction: 0.3, ..RveSection::default() };
-    RveSetup::load(&die_config(dir), rve, &dir.join("study.toml"), dir.to_path_buf()).unwrap()
+    RveSetup::load(&common::rve_die_config(dir), rve, &dir.join("study.toml"), dir.to_path_buf()).unwrap()
 }
 
 fn rows(csv: &Path) -> Table {
@@ -141,7 +119,7 @@ fn hydrostatic_path_shrinks_isotropically() {
 #[test]
 fn bad_rve_settings_name_the_key() {
     let dir = tmp("errors");
-    let cfg = die_config(&dir);
+    let cfg = common::rve_die_config(&dir);
     for (rve, key) in [
         (RveSection { particles: 20, ..RveSection::default() }, "rve.particles"),
         (RveSection { initial_density: 0.75, ..RveSection::default() }, "rve.initial_density"),

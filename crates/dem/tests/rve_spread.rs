@@ -3,6 +3,8 @@
 //! (`sinterscale_core::ranks::Local`, the collectives MPI gives `sinter` under mpirun): the same
 //! packed cell, the same path, on one rank and on several.
 
+mod common;
+
 use sinterscale_core::io::Table;
 use sinterscale_core::ranks::{Local, Ranks};
 use sinterscale_dem::process::rve::{cycle, cycle_on, pack, RveRunSpec, RveSection, RveSetup, RveSummary, StressPath, COLUMNS};
@@ -11,25 +13,7 @@ use std::path::Path;
 /// The small cell of tests/rve.rs: 400 spheres of 4 µm, the die config's contact and a short
 /// cycle (1 min ramp from 293 K to 1673 K, 10 min hold).
 fn setup(dir: &Path) -> RveSetup {
-    let text = r#"format_version = 1
-title = "RVE spread test"
-[die]
-radius_m = 25e-6
-[particles]
-count = 150
-seed = 5
-distribution = { kind = "normal", mean_m = 4e-6, std_m = 0.4e-6 }
-[time]
-mass_scale = 100.0
-skin_m = 1.6e-6
-[press]
-pressure_pa = 30e6
-steps = 100
-[sinter]
-temperature_schedule = [[0.0, 293.0], [60.0, 1673.0], [660.0, 1673.0]]
-"#;
-    let die = dir.join("die.toml");
-    std::fs::write(&die, text).unwrap();
+    let die = common::rve_die_config(dir);
     let rve = RveSection { particles: 400, packing_friction: 0.3, ..RveSection::default() };
     RveSetup::load(&die, rve, &dir.join("study.toml"), dir.to_path_buf()).unwrap()
 }

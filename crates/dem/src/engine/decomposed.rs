@@ -165,13 +165,7 @@ impl<L: ContactLaw + Clone> Spread<L> {
             let m = w.measure(None);
             return (m.kinetic_energy_j, m.elastic_energy_j, m.unbalanced_force_ratio);
         };
-        let (p, c) = (&r.w.particles, &r.w.contacts);
-        let lower_owned = |k: usize| {
-            let [a, b] = c.pairs[k];
-            let (a, b) = (a as usize, b as usize);
-            r.owned[if p.id[a] < p.id[b] { a } else { b }]
-        };
-        let mine = r.w.quasi_static_sums(|i| r.owned[i], lower_owned).to_words();
+        let mine = r.w.quasi_static_sums(|i| r.owned[i], |k| r.counted[k]).to_words();
         let mut q = QuasiStaticSums::default();
         for m in ranks.gather_all(&mine) {
             q.add_words(&m);
