@@ -330,6 +330,28 @@ pub fn run_samples(s: &RveSetup, csv: &Path, opts: &RveStudyOptions, not_before:
 /// A failed run's error, in its directory (`OUT/<run>/failed.txt`).
 const FAILURE_NOTE: &str = "failed.txt";
 
+/// One run into `dir`: its last summary and failure note cleared first, and on failure the note
+/// written (for rank 0's report when another rank made the run) and the failure returned; a
+/// process that is not the run's `writer` (a decomposed run's other ranks) leaves the files alone.
+fn attempt(
+    spec: &RveRunSpec,
+    dir: &Path,
+    writer: bool,
+    say: &(dyn Fn(&str) + Sync),
+    run: impl FnOnce() -> std::result::Result<rve::RveSummary, sinterscale_core::InputError>,
+) -> Option<FailedRun> {
+    if writer {
+        let _ = std::fs::remove_file(dir.join("summary.json"));
+        let _ = std::fs::remove_file(dir.join(FAILURE_NOTE));
+    }
+    let e = run().err()?;
+    say(&format!("  {}: failed: {e}", spec.name()));
+    if writer {
+        let _ = std::fs::create_dir_all(dir).and_then(|()| std::fs::write(dir.join(FAILURE_NOTE), format!("{e}\n")));
+    }
+    Some(FailedRun { name: spec.name(), error: e.to_string() })
+}
+
 /// Runs the study's missing runs that are this rank's: one packing per seed, the paths in
 /// parallel (one thread each).
 fn run_missing(
@@ -378,20 +400,10 @@ fn run_missing(
             let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
             for spec in &todo {
                 let dir = out.join(spec.name());
-                if ranks.is_root() {
-                    let _ = std::fs::remove_file(dir.join("summary.json"));
-                    let _ = std::fs::remove_file(dir.join(FAILURE_NOTE));
-                }
                 let w = packed.duplicate(s.source.law.clone());
-                if let Err(e) =
+                failures.extend(attempt(spec, &dir, ranks.is_root(), say, || {
                     pool.install(|| rve::cycle_on(s, w, *spec, packed.density, &dir, ranks, &mut |m: &str| say(&format!("  {m}"))))
-                {
-                    say(&format!("  {}: failed: {e}", spec.name()));
-                    if ranks.is_root() {
-                        let _ = std::fs::create_dir_all(&dir).and_then(|()| std::fs::write(dir.join(FAILURE_NOTE), format!("{e}\n")));
-                    }
-                    failures.push(FailedRun { name: spec.name(), error: e.to_string() });
-                }
+                }));
             }
             continue;
         }
@@ -409,16 +421,10 @@ fn run_missing(
                             let Some(spec) = todo.get(k) else { return Ok(()) };
                             let w = packed.duplicate(s.source.law.clone());
                             let dir = out.join(spec.name());
-                            let _ = std::fs::remove_file(dir.join("summary.json"));
-                            let _ = std::fs::remove_file(dir.join(FAILURE_NOTE));
-                            if let Err(e) =
-                                pool.install(|| rve::cycle(s, w, *spec, packed.density, &dir, &mut |m: &str| say(&format!("  {m}"))))
-                            {
-                                say(&format!("  {}: failed: {e}", spec.name()));
-                                // for rank 0's report when another rank made the run
-                                let _ =
-                                    std::fs::create_dir_all(&dir).and_then(|()| std::fs::write(dir.join(FAILURE_NOTE), format!("{e}\n")));
-                                failed.lock().expect("failure list").push(FailedRun { name: spec.name(), error: e.to_string() });
+                            let run =
+                                || pool.install(|| rve::cycle(s, w, *spec, packed.density, &dir, &mut |m: &str| say(&format!("  {m}"))));
+                            if let Some(f) = attempt(spec, &dir, true, say, run) {
+                                failed.lock().expect("failure list").push(f);
                             }
                         }
                     })

@@ -128,15 +128,8 @@ impl Checkpoint {
     /// in the environment the process aborts (stops at once, as a SIGKILL would) right after its
     /// N-th checkpoint, so that a test can interrupt a run at a known point and resume it.
     pub fn write(&self, path: &Path) -> Result<(), InputError> {
-        // the header, then the payload from where it is: no second copy of a payload that may be
-        // hundreds of MB (a million spheres)
-        let mut f = crate::io::AtomicFile::create(path)?;
-        let fail = |e: std::io::Error| InputError::Write { path: path.to_path_buf(), source: e };
-        f.write_all(&self.header()).map_err(fail)?;
-        f.write_all(&self.payload).map_err(fail)?;
-        f.commit()?;
-        abort_after_checkpoints();
-        Ok(())
+        // the header, then the payload from where it is: no second copy of it
+        write_streamed(path, &self.kind, self.payload_version, self.config_hash, &|out| out.write_all(&self.payload))
     }
 
     /// Reads a checkpoint of `kind`; errors name the file.
@@ -271,14 +264,13 @@ mod tests {
         assert_eq!(ConfigHash::of_value(&[1, 2]), ConfigHash::of_bytes(b"[1,2]"));
     }
 
-    /// A streamed checkpoint is the file of the payload written whole, and a payload that does
-    /// not write the same bytes twice is refused, leaving no file.
+    /// A streamed checkpoint is the container of the payload assembled whole in memory, and a
+    /// payload that does not write the same bytes twice is refused, leaving no file.
     #[test]
     fn a_streamed_checkpoint_is_the_whole_ones_file() {
         let d = tempfile::tempdir().unwrap();
         let h = ConfigHash::of_bytes(b"steps = 10\n");
         let payload: Vec<u8> = (0..100_000u32).map(|k| (k * 7 % 251) as u8).collect();
-        Checkpoint::new("dem", 2, h, payload.clone()).write(&d.path().join("whole.bin")).unwrap();
         write_streamed(&d.path().join("streamed.bin"), "dem", 2, h, &|out| {
             for c in payload.chunks(333) {
                 out.write_all(c)?;
@@ -286,8 +278,8 @@ mod tests {
             Ok(())
         })
         .unwrap();
-        let (a, b) = (std::fs::read(d.path().join("whole.bin")).unwrap(), std::fs::read(d.path().join("streamed.bin")).unwrap());
-        assert!(a == b, "the same bytes");
+        let whole = Checkpoint::new("dem", 2, h, payload.clone()).to_bytes();
+        assert!(std::fs::read(d.path().join("streamed.bin")).unwrap() == whole, "the same bytes");
         assert_eq!(Checkpoint::read(&d.path().join("streamed.bin"), "dem").unwrap().payload, payload);
         let calls = std::cell::Cell::new(0);
         let e = write_streamed(&d.path().join("changing.bin"), "dem", 2, h, &|out| {

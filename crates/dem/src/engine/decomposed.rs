@@ -161,13 +161,8 @@ impl<L: ContactLaw + Clone> Spread<L> {
     /// the pairs whose lower id it owns, and the sums add up in rank order. One rank, or a whole
     /// world in sync: `w.measure`'s, bit for bit.
     pub fn quasi_static(&self, w: &World<L>, ranks: &dyn Ranks) -> (f64, f64, f64) {
-        let Some(r) = self.rank.as_ref().filter(|_| !self.synced) else {
-            let m = w.measure(None);
-            return (m.kinetic_energy_j, m.elastic_energy_j, m.unbalanced_force_ratio);
-        };
-        let mine = r.w.quasi_static_sums(|i| r.owned[i], |k| r.counted[k]).to_words();
         let mut q = QuasiStaticSums::default();
-        for m in ranks.gather_all(&mine) {
+        for m in self.partials(w, ranks, |w, sphere, pair| w.quasi_static_sums(sphere, pair).to_words()) {
             q.add_words(&m);
         }
         q.indicators(w.particles.len())
@@ -560,15 +555,8 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
     /// The slabs' cuts follow the periodic box along their axis (its strain, an expansion), as
     /// every centre is remapped with it.
     fn follow_box(&mut self) {
-        if let (Some(c), Some(p)) = (self.w.cell.as_ref(), self.slabs.period) {
-            let l = c.lengths.to_array()[self.slabs.axis];
-            if l != p {
-                let q = l / p;
-                for cut in self.slabs.cuts.iter_mut() {
-                    *cut *= q;
-                }
-                self.slabs.period = Some(l);
-            }
+        if let Some(c) = self.w.cell.as_ref() {
+            self.slabs.fit_period(c.lengths.to_array()[self.slabs.axis]);
         }
     }
 

@@ -61,7 +61,7 @@ impl Slabs {
 
     /// `ranks` slabs of a periodic box of edges `lengths`, along its longest edge, with cuts at
     /// the quantiles of the wrapped centres. The affine remap of the box's strain keeps every
-    /// centre's place between the cuts, so the cuts follow the strain ([`Slabs::stretch`]).
+    /// centre's place between the cuts, so the cuts follow the strain ([`Slabs::fit_period`]).
     pub fn even_periodic(pos: &[DVec3], lengths: DVec3, ranks: usize) -> Slabs {
         assert!(ranks >= 1, "at least one rank");
         let l = lengths.to_array();
@@ -73,14 +73,15 @@ impl Slabs {
         Slabs { axis, cuts, period: Some(period) }
     }
 
-    /// A periodic box's edge along the axis scaled by `q` (its strain over a step): the cuts
-    /// scale with it, as every centre is remapped.
-    pub fn stretch(&mut self, q: f64) {
-        if let Some(p) = self.period.as_mut() {
-            *p *= q;
+    /// A periodic box whose edge along the axis is now `edge` (its strain, an expansion): the cuts
+    /// scale with it, as every centre is remapped with it. A die's slabs do not change.
+    pub fn fit_period(&mut self, edge: f64) {
+        if let Some(p) = self.period.filter(|&p| p != edge) {
+            let q = edge / p;
             for c in self.cuts.iter_mut() {
                 *c *= q;
             }
+            self.period = Some(edge);
         }
     }
 
