@@ -90,6 +90,13 @@ pub struct Workspace {
     /// Density and force contributions that rows write to atoms beyond their block.
     spill_rho: Vec<f64>,
     spill_f: Vec<[f64; 3]>,
+    /// The pairs within the cutoff, found by the density pass for the force pass: row i's are
+    /// `near_j/near_s[start_i .. start_i + near_len[i]]` (in list order, at the list's own row
+    /// starts), so the force pass neither recomputes nor rejects the pairs in the skin (a third
+    /// of the list), and its sums keep the list's order.
+    near_j: Vec<u32>,
+    near_s: Vec<u8>,
+    near_len: Vec<u32>,
 }
 
 /// Rows per block (whole chunks): the unit of parallel work of a force pass.
@@ -155,6 +162,12 @@ impl Eam {
         }
         let nt = type_elem.len();
         let (nr, nrho) = (tables.nr, tables.nrho);
+        if !(tables.cut / tables.dr + 2.0 < i32::MAX as f64) || nr >= i32::MAX as usize {
+            return Err(MdError::Invalid(format!(
+                "potential tables too fine: cutoff {} Å over dr = {} Å is more than 2^31 intervals",
+                tables.cut, tables.dr
+            )));
+        }
         let mut emb = vec![Line8::default(); nt * (nrho + 1)];
         for (t, &e) in type_elem.iter().enumerate() {
             for m in 1..=nrho {
@@ -227,12 +240,19 @@ impl Eam {
         (phi, fp)
     }
 
+    /// Table interval m and fraction p of a distance (LAMMPS's lookup, with the same values).
+    ///
+    /// # Safety
+    /// 0 <= r < cutoff: the callers test rsq < cutsq first (false for NaN), and `new` checked
+    /// that cutoff/dr + 1 fits an i32. The plain truncating conversion and the comparison (in
+    /// place of `as usize` and `f64::min`, which handle NaN and overflow) save ~10 % of a step.
     #[inline(always)]
-    fn lookup(&self, r: f64) -> (usize, f64) {
+    unsafe fn lookup(&self, r: f64) -> (usize, f64) {
         let mut p = r * self.rdr + 1.0;
-        let m = (p as usize).min(self.nr - 1);
+        // SAFETY: 1 <= p <= cutoff/dr + 1 < i32::MAX (the caller's contract).
+        let m = unsafe { p.to_int_unchecked::<i32>() }.min(self.nr as i32 - 1);
         p -= m as f64;
-        (m, p.min(1.0))
+        (m as usize, if p < 1.0 { p } else { 1.0 })
     }
 
     /// Forces into `sys.f`; energy and virial when `ev`. The list must be current.
@@ -255,6 +275,9 @@ impl Eam {
         ws.fp.resize(n, 0.0);
         ws.spill_rho.resize(spill, 0.0);
         ws.spill_f.resize(spill, [0.0; 3]);
+        ws.near_j.resize(nl.j.len(), 0);
+        ws.near_s.resize(nl.j.len(), 0);
+        ws.near_len.resize(n, 0);
         let nchunks = n.div_ceil(CHUNK);
         let x = &sys.x;
         let typ = &sys.typ;
@@ -262,16 +285,19 @@ impl Eam {
         {
             let rho = SyncPtr(ws.rho.as_mut_ptr());
             let spill = SyncPtr(ws.spill_rho.as_mut_ptr());
+            let near = (SyncPtr(ws.near_j.as_mut_ptr()), SyncPtr(ws.near_s.as_mut_ptr()), SyncPtr(ws.near_len.as_mut_ptr()));
             blocks.par_iter().for_each(|b| {
                 // SAFETY: block b writes rho[lo..hi] and its own spill segment only; the blocks
-                // and segments are disjoint (row_blocks), and every j of its rows is >= lo.
+                // and segments are disjoint (row_blocks), and every j of its rows is >= lo. Its
+                // rows' near pairs lie within their own list rows.
                 unsafe {
                     let (rho, sp) = (rho.get(), spill.get().add(b.off));
                     std::ptr::write_bytes(rho.add(b.lo), 0, b.hi - b.lo);
                     std::ptr::write_bytes(sp, 0, b.end - b.hi);
                     for i in b.lo..b.hi {
-                        let own = self.rho_row(i, x, typ, nl, &shifts, rho, sp, b.hi);
+                        let (own, kept) = self.rho_row(i, x, typ, nl, &shifts, rho, sp, b.hi, near.0.get(), near.1.get());
                         *rho.add(i) += own;
+                        *near.2.get().add(i) = kept;
                     }
                 }
             });
@@ -298,6 +324,7 @@ impl Eam {
         let mut partial = vec![(0.0f64, [0.0f64; 6]); nchunks];
         {
             let fp = &ws.fp;
+            let near = (&ws.near_j[..], &ws.near_s[..], &ws.near_len[..]);
             let f = SyncPtr(sys.f.as_mut_ptr());
             let spill = SyncPtr(ws.spill_f.as_mut_ptr());
             let part = SyncPtr(partial.as_mut_ptr());
@@ -313,7 +340,7 @@ impl Eam {
                         let mut e = 0.0;
                         let mut w = [0.0; 6];
                         for i in c * CHUNK..((c + 1) * CHUNK).min(b.hi) {
-                            let own = self.force_row::<EV>(i, x, typ, fp, nl, &shifts, f, sp, b.hi, &mut e, &mut w);
+                            let own = self.force_row::<EV>(i, x, typ, fp, nl, near, &shifts, f, sp, b.hi, &mut e, &mut w);
                             let fi = &mut *f.add(i);
                             *fi = [fi[0] + own[0], fi[1] + own[1], fi[2] + own[2]];
                         }
@@ -345,6 +372,8 @@ impl Eam {
 
     /// Density row of atom i: returns Σ_j ρ_{t_j}(r) over its own pairs (from zero) and adds
     /// ρ_{t_i}(r) to atom j: into rho[j] when j < hi (j is in i's block), else into spill[j − hi].
+    /// Writes the row's pairs within the cutoff to `near_j/near_s` from the row's list start and
+    /// returns their count with the sum.
     ///
     /// The row is done in two sweeps over runs of `SWEEP` pairs: distances and table indices first,
     /// then the table lookups (prefetched a few pairs ahead), so that the cache misses on the
@@ -361,7 +390,9 @@ impl Eam {
         rho: *mut f64,
         spill: *mut f64,
         hi: usize,
-    ) -> f64 {
+        near_j: *mut u32,
+        near_s: *mut u8,
+    ) -> (f64, u32) {
         // SAFETY (the caller's and this function's): the neighbour list was built for this system:
         // every j < n, every code indexes `shifts`; j < hi lands in the caller's block and
         // j − hi in its spill segment (j <= row_max_j); table indices are in range because
@@ -374,19 +405,24 @@ impl Eam {
             let mut bj = [0u32; SWEEP];
             let mut bt = [0u32; SWEEP];
             let mut bp = [0.0f64; SWEEP];
+            let mut kept = 0;
             let mut kb = k0;
             while kb < k1 {
                 let ke = (kb + SWEEP).min(k1);
                 let mut nb = 0;
                 for k in kb..ke {
                     let j = *nl.j.get_unchecked(k) as usize;
-                    let sh = shifts.get_unchecked(*nl.s.get_unchecked(k) as usize);
+                    let code = *nl.s.get_unchecked(k);
+                    let sh = shifts.get_unchecked(code as usize);
                     let xj = x.get_unchecked(j);
                     let d0 = xi[0] - xj[0] - sh[0];
                     let d1 = xi[1] - xj[1] - sh[1];
                     let d2 = xi[2] - xj[2] - sh[2];
                     let rsq = d0 * d0 + d1 * d1 + d2 * d2;
                     if rsq < self.cutsq {
+                        *near_j.add(k0 + kept) = j as u32;
+                        *near_s.add(k0 + kept) = code;
+                        kept += 1;
                         let (m, p) = self.lookup(rsq.sqrt());
                         let tt = row + *typ.get_unchecked(j) as usize;
                         let idx = m * self.ntt + tt;
@@ -408,12 +444,13 @@ impl Eam {
                 }
                 kb = ke;
             }
-            own
+            (own, kept as u32)
         }
     }
 
     /// Force row of atom i: returns its own force sum (from zero) and subtracts the pair force
-    /// from atom j (in f[j] or spill[j − hi], as in `rho_row`). Two sweeps per run of pairs.
+    /// from atom j (in f[j] or spill[j − hi], as in `rho_row`). Two sweeps per run of the row's
+    /// pairs within the cutoff (as the density pass found them: the same distances, bit for bit).
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     unsafe fn force_row<const EV: bool>(
@@ -423,6 +460,7 @@ impl Eam {
         typ: &[u32],
         fp: &[f64],
         nl: &NeighborList,
+        (near_j, near_s, near_len): (&[u32], &[u8], &[u32]),
         shifts: &[[f64; 3]],
         f: *mut [f64; 3],
         spill: *mut [f64; 3],
@@ -435,7 +473,8 @@ impl Eam {
             let xi = *x.get_unchecked(i);
             let fpi = *fp.get_unchecked(i);
             let row = *typ.get_unchecked(i) as usize * self.nt;
-            let (k0, k1) = (*nl.start.get_unchecked(i) as usize, *nl.start.get_unchecked(i + 1) as usize);
+            let k0 = *nl.start.get_unchecked(i) as usize;
+            let k1 = k0 + *near_len.get_unchecked(i) as usize;
             let mut own = [0.0f64; 3];
             let mut bj = [0u32; SWEEP];
             let mut bt = [0u32; SWEEP];
@@ -447,27 +486,24 @@ impl Eam {
                 let ke = (kb + SWEEP).min(k1);
                 let mut nb = 0;
                 for k in kb..ke {
-                    let j = *nl.j.get_unchecked(k) as usize;
-                    let sh = shifts.get_unchecked(*nl.s.get_unchecked(k) as usize);
+                    let j = *near_j.get_unchecked(k) as usize;
+                    let sh = shifts.get_unchecked(*near_s.get_unchecked(k) as usize);
                     let xj = x.get_unchecked(j);
                     let d0 = xi[0] - xj[0] - sh[0];
                     let d1 = xi[1] - xj[1] - sh[1];
                     let d2 = xi[2] - xj[2] - sh[2];
-                    let rsq = d0 * d0 + d1 * d1 + d2 * d2;
-                    if rsq < self.cutsq {
-                        let r = rsq.sqrt();
-                        let (m, p) = self.lookup(r);
-                        let tt = row + *typ.get_unchecked(j) as usize;
-                        let idx = m * self.ntt + tt;
-                        prefetch(self.frc_tab.as_ptr().add(idx) as *const i8);
-                        prefetch((self.frc_tab.as_ptr().add(idx) as *const i8).add(64));
-                        *bj.get_unchecked_mut(nb) = j as u32;
-                        *bt.get_unchecked_mut(nb) = idx as u32;
-                        *bp.get_unchecked_mut(nb) = p;
-                        *br.get_unchecked_mut(nb) = r;
-                        *bd.get_unchecked_mut(nb) = [d0, d1, d2];
-                        nb += 1;
-                    }
+                    let r = (d0 * d0 + d1 * d1 + d2 * d2).sqrt();
+                    // within the cutoff: the density pass tested this very distance
+                    let (m, p) = self.lookup(r);
+                    let idx = m * self.ntt + row + *typ.get_unchecked(j) as usize;
+                    prefetch(self.frc_tab.as_ptr().add(idx) as *const i8);
+                    prefetch((self.frc_tab.as_ptr().add(idx) as *const i8).add(64));
+                    *bj.get_unchecked_mut(nb) = j as u32;
+                    *bt.get_unchecked_mut(nb) = idx as u32;
+                    *bp.get_unchecked_mut(nb) = p;
+                    *br.get_unchecked_mut(nb) = r;
+                    *bd.get_unchecked_mut(nb) = [d0, d1, d2];
+                    nb += 1;
                 }
                 for q in 0..nb {
                     let p = *bp.get_unchecked(q);
@@ -522,7 +558,7 @@ impl Eam {
                 let rsq = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
                 if rsq < self.cutsq {
                     let r = rsq.sqrt();
-                    let (m, p) = self.lookup(r);
+                    let (m, p) = unsafe { self.lookup(r) }; // SAFETY: rsq < cutsq
                     let c = &self.frc_tab[m * self.ntt + row + sys.typ[j] as usize].0;
                     let phi = (((c[9] * p + c[10]) * p + c[11]) * p + c[12]) / r;
                     e[i] += 0.5 * phi;

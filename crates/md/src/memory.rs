@@ -7,8 +7,9 @@
 /// force workspace (densities, F′, per-thread buffers) and the build's transient copies, rounded
 /// up.
 pub const BYTES_PER_ATOM: f64 = 512.0;
-/// Bytes per listed pair: j (u32) and image code (u8), twice while the per-chunk lists are joined.
-pub const BYTES_PER_PAIR: f64 = 10.0;
+/// Bytes per listed pair: j (u32) and image code (u8), twice while the per-chunk lists are joined,
+/// and the force workspace's copy of the pairs within the cutoff (kept at the list's length).
+pub const BYTES_PER_PAIR: f64 = 15.0;
 
 /// An estimate of the MD engine's memory for `n` atoms in `volume` Å³ with neighbour radius
 /// `rcs` = cutoff + skin Å: (per-atom part, neighbour-list part) in bytes. The half list holds

@@ -373,9 +373,10 @@ mod tests {
         let mut sys = Lattice::new(LatticeKind::B2, 0.01).build([20, 20, 20], &["Ni".into(), "Al".into()], &[58.71, 26.982]);
         let e = NeighborList::new(4.5, 1.0).build(&mut sys).unwrap_err().to_string();
         assert!(e.contains("16000 atoms") && e.contains("SINTERSCALE_MEMORY_LIMIT"), "{e}");
-        // the estimate of the 16k-atom benchmark: ~1.2 kB per atom
+        // the estimate of the 16k-atom benchmark: 68.3 pairs per atom (0.0845 Å⁻³ · (4/3)π 7.28³ / 2)
+        // at 15 B each, plus 512 B: ~1.54 kB per atom
         let (a, p) = memory_estimate(16000, 16000.0 / 0.0845, 7.28);
-        assert!(((a + p) / 16000.0 - 1220.0).abs() < 30.0, "{}", (a + p) / 16000.0);
+        assert!(((a + p) / 16000.0 - 1536.0).abs() < 10.0, "{}", (a + p) / 16000.0);
     }
 
     /// A slab (a bicrystal's shape): too thin for a cell stencil along x and y, long along z.
