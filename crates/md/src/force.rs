@@ -142,6 +142,22 @@ fn add_spills<T: Copy + Send + Sync>(dst: &mut [T], spill: &[T], blocks: &[RowBl
     });
 }
 
+/// A row's run of pairs between its two sweeps: distances and table indices, then lookups. One
+/// per block of rows, not per row (zeroing these 3 kB for every row cost 4 % of a step).
+struct Sweep {
+    j: [u32; SWEEP],
+    t: [u32; SWEEP],
+    p: [f64; SWEEP],
+    r: [f64; SWEEP],
+    d: [[f64; 3]; SWEEP],
+}
+
+impl Sweep {
+    fn new() -> Sweep {
+        Sweep { j: [0; SWEEP], t: [0; SWEEP], p: [0.0; SWEEP], r: [0.0; SWEEP], d: [[0.0; 3]; SWEEP] }
+    }
+}
+
 #[derive(Clone, Copy)]
 struct SyncPtr<T>(*mut T);
 unsafe impl<T> Send for SyncPtr<T> {}
@@ -294,8 +310,9 @@ impl Eam {
                     let (rho, sp) = (rho.get(), spill.get().add(b.off));
                     std::ptr::write_bytes(rho.add(b.lo), 0, b.hi - b.lo);
                     std::ptr::write_bytes(sp, 0, b.end - b.hi);
+                    let mut sw = Sweep::new();
                     for i in b.lo..b.hi {
-                        let (own, kept) = self.rho_row(i, x, typ, nl, &shifts, rho, sp, b.hi, near.0.get(), near.1.get());
+                        let (own, kept) = self.rho_row(i, x, typ, nl, &shifts, rho, sp, b.hi, near.0.get(), near.1.get(), &mut sw);
                         *rho.add(i) += own;
                         *near.2.get().add(i) = kept;
                     }
@@ -335,12 +352,13 @@ impl Eam {
                     let (f, sp) = (f.get(), spill.get().add(b.off));
                     std::ptr::write_bytes(f.add(b.lo), 0, b.hi - b.lo);
                     std::ptr::write_bytes(sp, 0, b.end - b.hi);
+                    let mut sw = Sweep::new();
                     let mut c = b.lo / CHUNK;
                     while c * CHUNK < b.hi {
                         let mut e = 0.0;
                         let mut w = [0.0; 6];
                         for i in c * CHUNK..((c + 1) * CHUNK).min(b.hi) {
-                            let own = self.force_row::<EV>(i, x, typ, fp, nl, near, &shifts, f, sp, b.hi, &mut e, &mut w);
+                            let own = self.force_row::<EV>(i, x, typ, fp, nl, near, &shifts, f, sp, b.hi, &mut e, &mut w, &mut sw);
                             let fi = &mut *f.add(i);
                             *fi = [fi[0] + own[0], fi[1] + own[1], fi[2] + own[2]];
                         }
@@ -392,6 +410,7 @@ impl Eam {
         hi: usize,
         near_j: *mut u32,
         near_s: *mut u8,
+        sw: &mut Sweep,
     ) -> (f64, u32) {
         // SAFETY (the caller's and this function's): the neighbour list was built for this system:
         // every j < n, every code indexes `shifts`; j < hi lands in the caller's block and
@@ -402,9 +421,6 @@ impl Eam {
             let row = *typ.get_unchecked(i) as usize * self.nt;
             let (k0, k1) = (*nl.start.get_unchecked(i) as usize, *nl.start.get_unchecked(i + 1) as usize);
             let mut own = 0.0;
-            let mut bj = [0u32; SWEEP];
-            let mut bt = [0u32; SWEEP];
-            let mut bp = [0.0f64; SWEEP];
             let mut kept = 0;
             let mut kb = k0;
             while kb < k1 {
@@ -427,18 +443,18 @@ impl Eam {
                         let tt = row + *typ.get_unchecked(j) as usize;
                         let idx = m * self.ntt + tt;
                         prefetch(self.rho_tab.as_ptr().add(idx) as *const i8);
-                        *bj.get_unchecked_mut(nb) = j as u32;
-                        *bt.get_unchecked_mut(nb) = idx as u32;
-                        *bp.get_unchecked_mut(nb) = p;
+                        *sw.j.get_unchecked_mut(nb) = j as u32;
+                        *sw.t.get_unchecked_mut(nb) = idx as u32;
+                        *sw.p.get_unchecked_mut(nb) = p;
                         nb += 1;
                     }
                 }
                 for e in 0..nb {
-                    let p = *bp.get_unchecked(e);
-                    let c = &self.rho_tab.get_unchecked(*bt.get_unchecked(e) as usize).0;
+                    let p = *sw.p.get_unchecked(e);
+                    let c = &self.rho_tab.get_unchecked(*sw.t.get_unchecked(e) as usize).0;
                     own += ((c[0] * p + c[1]) * p + c[2]) * p + c[3];
                     let b = ((c[4] * p + c[5]) * p + c[6]) * p + c[7];
-                    let j = *bj.get_unchecked(e) as usize;
+                    let j = *sw.j.get_unchecked(e) as usize;
                     let dst = if j < hi { rho.add(j) } else { spill.add(j - hi) };
                     *dst += b;
                 }
@@ -467,6 +483,7 @@ impl Eam {
         hi: usize,
         e: &mut f64,
         w: &mut [f64; 6],
+        sw: &mut Sweep,
     ) -> [f64; 3] {
         // SAFETY: as in rho_row.
         unsafe {
@@ -476,11 +493,6 @@ impl Eam {
             let k0 = *nl.start.get_unchecked(i) as usize;
             let k1 = k0 + *near_len.get_unchecked(i) as usize;
             let mut own = [0.0f64; 3];
-            let mut bj = [0u32; SWEEP];
-            let mut bt = [0u32; SWEEP];
-            let mut bp = [0.0f64; SWEEP];
-            let mut br = [0.0f64; SWEEP];
-            let mut bd = [[0.0f64; 3]; SWEEP];
             let mut kb = k0;
             while kb < k1 {
                 let ke = (kb + SWEEP).min(k1);
@@ -498,19 +510,19 @@ impl Eam {
                     let idx = m * self.ntt + row + *typ.get_unchecked(j) as usize;
                     prefetch(self.frc_tab.as_ptr().add(idx) as *const i8);
                     prefetch((self.frc_tab.as_ptr().add(idx) as *const i8).add(64));
-                    *bj.get_unchecked_mut(nb) = j as u32;
-                    *bt.get_unchecked_mut(nb) = idx as u32;
-                    *bp.get_unchecked_mut(nb) = p;
-                    *br.get_unchecked_mut(nb) = r;
-                    *bd.get_unchecked_mut(nb) = [d0, d1, d2];
+                    *sw.j.get_unchecked_mut(nb) = j as u32;
+                    *sw.t.get_unchecked_mut(nb) = idx as u32;
+                    *sw.p.get_unchecked_mut(nb) = p;
+                    *sw.r.get_unchecked_mut(nb) = r;
+                    *sw.d.get_unchecked_mut(nb) = [d0, d1, d2];
                     nb += 1;
                 }
                 for q in 0..nb {
-                    let p = *bp.get_unchecked(q);
-                    let r = *br.get_unchecked(q);
-                    let [d0, d1, d2] = *bd.get_unchecked(q);
-                    let j = *bj.get_unchecked(q) as usize;
-                    let c = &self.frc_tab.get_unchecked(*bt.get_unchecked(q) as usize).0;
+                    let p = *sw.p.get_unchecked(q);
+                    let r = *sw.r.get_unchecked(q);
+                    let [d0, d1, d2] = *sw.d.get_unchecked(q);
+                    let j = *sw.j.get_unchecked(q) as usize;
+                    let c = &self.frc_tab.get_unchecked(*sw.t.get_unchecked(q) as usize).0;
                     let rhoip = (c[0] * p + c[1]) * p + c[2];
                     let rhojp = (c[3] * p + c[4]) * p + c[5];
                     let z2p = (c[6] * p + c[7]) * p + c[8];
