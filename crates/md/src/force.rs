@@ -178,7 +178,8 @@ impl Eam {
         }
         let nt = type_elem.len();
         let (nr, nrho) = (tables.nr, tables.nrho);
-        if !(tables.cut / tables.dr + 2.0 < i32::MAX as f64) || nr >= i32::MAX as usize {
+        let intervals = tables.cut / tables.dr + 2.0;
+        if intervals.is_nan() || intervals >= i32::MAX as f64 || nr >= i32::MAX as usize {
             return Err(MdError::Invalid(format!(
                 "potential tables too fine: cutoff {} Å over dr = {} Å is more than 2^31 intervals",
                 tables.cut, tables.dr
