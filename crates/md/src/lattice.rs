@@ -76,8 +76,10 @@ impl Lattice {
         };
         let volume = n.iter().map(|&k| k as f64 * self.a).product::<f64>();
         crate::memory::check_memory(atoms, volume, cutoff + skin).map_err(|m| {
+            // the lattice constant is to blame when the pairs are what no solid has (ten times the
+            // per-atom bytes: ~340 pairs per atom, five times a dense metal's), else the size
             let (per_atom, pairs) = crate::memory::memory_estimate(atoms, volume, cutoff + skin);
-            ((if pairs > per_atom { a_key } else { cells_key }).to_string(), m)
+            ((if pairs > 10.0 * per_atom { a_key } else { cells_key }).to_string(), m)
         })?;
         Ok(atoms)
     }
