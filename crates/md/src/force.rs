@@ -8,9 +8,10 @@
 //! LAMMPS's: p = r/dr + 1, m = min(trunc p, nr − 1), u = min(p − m, 1); F continues linearly
 //! beyond ρ_max; pairs count iff r² < rc².
 //!
-//! Tables are packed per ordered type pair (t_i, t_j) and interval m: the density pass reads one
-//! 64-byte line (ρ_{t_j} and ρ_{t_i} value coefficients), the force pass one 128-byte block
-//! (ρ'_{t_i}, ρ'_{t_j}, (rφ)' and rφ).
+//! Tables are by element (a simulation type maps to its element): the density pass reads, per
+//! interval m, the value coefficients of every element's ρ from one shared record (one 64-byte
+//! line for two elements); the force pass one 128-byte block per ordered element pair (e_i, e_j)
+//! and interval (ρ'_{e_i}, ρ'_{e_j}, (rφ)' and rφ).
 //!
 //! Parallelism and determinism: the rows are split into a fixed set of blocks of whole chunks
 //! (`row_blocks`, a function of the atom count and the list, never of the thread count), run in
@@ -60,8 +61,10 @@ pub struct Eam {
     pub tables: EamTables,
     /// Element index of each simulation type.
     pub type_elem: Vec<usize>,
-    nt: usize,
-    ntt: usize,
+    /// Elements, their ordered pairs, and each simulation type's element (the tables' index).
+    ne: usize,
+    nee: usize,
+    elem: Vec<u32>,
     nr: usize,
     nrho: usize,
     rdr: f64,
@@ -69,6 +72,9 @@ pub struct Eam {
     rhomax: f64,
     cutsq: f64,
     emb: Vec<Line8>,
+    /// ρ_e's value coefficients, 4 per element and interval, all elements of an interval
+    /// together (one 64-byte line for two elements, shared by every pair: 640 kB for the
+    /// 10,000-point Ni–Al file, within L2, where the per-pair lines were 2.5 MB).
     rho_tab: Vec<Line8>,
     frc_tab: Vec<Line16>,
 }
@@ -97,6 +103,8 @@ pub struct Workspace {
     near_j: Vec<u32>,
     near_s: Vec<u8>,
     near_len: Vec<u32>,
+    /// Each atom's element (the tables are by element).
+    elem: Vec<u32>,
 }
 
 /// Rows per block (whole chunks): the unit of parallel work of a force pass.
@@ -147,6 +155,7 @@ fn add_spills<T: Copy + Send + Sync>(dst: &mut [T], spill: &[T], blocks: &[RowBl
 struct Sweep {
     j: [u32; SWEEP],
     t: [u32; SWEEP],
+    u: [u32; SWEEP],
     p: [f64; SWEEP],
     r: [f64; SWEEP],
     d: [[f64; 3]; SWEEP],
@@ -154,7 +163,7 @@ struct Sweep {
 
 impl Sweep {
     fn new() -> Sweep {
-        Sweep { j: [0; SWEEP], t: [0; SWEEP], p: [0.0; SWEEP], r: [0.0; SWEEP], d: [[0.0; 3]; SWEEP] }
+        Sweep { j: [0; SWEEP], t: [0; SWEEP], u: [0; SWEEP], p: [0.0; SWEEP], r: [0.0; SWEEP], d: [[0.0; 3]; SWEEP] }
     }
 }
 
@@ -177,6 +186,7 @@ impl Eam {
             return Err(MdError::Invalid(format!("element index {bad} out of range ({ne} elements)")));
         }
         let nt = type_elem.len();
+        let ne = tables.elements.len();
         let (nr, nrho) = (tables.nr, tables.nrho);
         let intervals = tables.cut / tables.dr + 2.0;
         if intervals.is_nan() || intervals >= i32::MAX as f64 || nr >= i32::MAX as usize {
@@ -192,20 +202,32 @@ impl Eam {
                 emb[t * (nrho + 1) + m].0[..7].copy_from_slice(&c);
             }
         }
-        let ntt = nt * nt;
-        let mut rho_tab = vec![Line8::default(); ntt * (nr + 1)];
-        let mut frc_tab = vec![Line16::default(); ntt * (nr + 1)];
-        for ti in 0..nt {
-            for tj in 0..nt {
-                let (ei, ej) = (type_elem[ti], type_elem[tj]);
-                let tt = ti * nt + tj;
+        // Tables by element, not by simulation type: a bicrystal's grain B has its own types for
+        // the same two elements, and per type pair its tables were 4x larger (30 MB for Ni–Al).
+        if (nr + 1).checked_mul(16 * ne * ne).is_none_or(|w| w >= u32::MAX as usize) {
+            return Err(MdError::Invalid(format!("potential tables too large: {nr} points for {ne} elements")));
+        }
+        let elem: Vec<u32> = type_elem.iter().map(|&e| e as u32).collect();
+        let nee = ne * ne;
+        let mut rho_tab = vec![Line8::default(); ((nr + 1) * ne).div_ceil(2)];
+        {
+            // SAFETY (of the view): Line8 is 8 f64s, repr(C); the view covers the Vec exactly.
+            let flat = unsafe { std::slice::from_raw_parts_mut(rho_tab.as_mut_ptr() as *mut f64, rho_tab.len() * 8) };
+            for e in 0..ne {
+                for m in 1..=nr {
+                    let o = (m * ne + e) * 4;
+                    flat[o..o + 4].copy_from_slice(&tables.rhor[e][m][3..7]);
+                }
+            }
+        }
+        let mut frc_tab = vec![Line16::default(); nee * (nr + 1)];
+        for ei in 0..ne {
+            for ej in 0..ne {
+                let tt = ei * ne + ej;
                 let z = EamTables::z2r_index(ei, ej);
                 for m in 1..=nr {
                     let (ri, rj, zc) = (tables.rhor[ei][m], tables.rhor[ej][m], tables.z2r[z][m]);
-                    let l = &mut rho_tab[m * ntt + tt].0;
-                    l[0..4].copy_from_slice(&rj[3..7]); // ρ_{t_j}: density at i
-                    l[4..8].copy_from_slice(&ri[3..7]); // ρ_{t_i}: density at j
-                    let f = &mut frc_tab[m * ntt + tt].0;
+                    let f = &mut frc_tab[m * nee + tt].0;
                     f[0..3].copy_from_slice(&ri[0..3]); // rhoip
                     f[3..6].copy_from_slice(&rj[0..3]); // rhojp
                     f[6..9].copy_from_slice(&zc[0..3]); // z2p
@@ -214,8 +236,9 @@ impl Eam {
             }
         }
         Ok(Eam {
-            nt,
-            ntt,
+            ne,
+            nee,
+            elem,
             nr,
             nrho,
             rdr: 1.0 / tables.dr,
@@ -298,6 +321,10 @@ impl Eam {
         let nchunks = n.div_ceil(CHUNK);
         let x = &sys.x;
         let typ = &sys.typ;
+        // each atom's element, the tables' index (made per evaluation: no lookup per pair)
+        ws.elem.clear();
+        ws.elem.extend(typ.iter().map(|&t| self.elem[t as usize]));
+        let el = &ws.elem[..];
         // ---- density: rows by block, in parallel; then the spilled parts added in block order ----
         {
             let rho = SyncPtr(ws.rho.as_mut_ptr());
@@ -313,7 +340,7 @@ impl Eam {
                     std::ptr::write_bytes(sp, 0, b.end - b.hi);
                     let mut sw = Sweep::new();
                     for i in b.lo..b.hi {
-                        let (own, kept) = self.rho_row(i, x, typ, nl, &shifts, rho, sp, b.hi, near.0.get(), near.1.get(), &mut sw);
+                        let (own, kept) = self.rho_row(i, x, el, nl, &shifts, rho, sp, b.hi, near.0.get(), near.1.get(), &mut sw);
                         *rho.add(i) += own;
                         *near.2.get().add(i) = kept;
                     }
@@ -359,7 +386,7 @@ impl Eam {
                         let mut e = 0.0;
                         let mut w = [0.0; 6];
                         for i in c * CHUNK..((c + 1) * CHUNK).min(b.hi) {
-                            let own = self.force_row::<EV>(i, x, typ, fp, nl, near, &shifts, f, sp, b.hi, &mut e, &mut w, &mut sw);
+                            let own = self.force_row::<EV>(i, x, el, fp, nl, near, &shifts, f, sp, b.hi, &mut e, &mut w, &mut sw);
                             let fi = &mut *f.add(i);
                             *fi = [fi[0] + own[0], fi[1] + own[1], fi[2] + own[2]];
                         }
@@ -403,7 +430,7 @@ impl Eam {
         &self,
         i: usize,
         x: &[[f64; 3]],
-        typ: &[u32],
+        el: &[u32],
         nl: &NeighborList,
         shifts: &[[f64; 3]],
         rho: *mut f64,
@@ -419,7 +446,8 @@ impl Eam {
         // 1 <= m <= nr − 1 and the type pair index is < nt².
         unsafe {
             let xi = *x.get_unchecked(i);
-            let row = *typ.get_unchecked(i) as usize * self.nt;
+            let ei = *el.get_unchecked(i) as usize;
+            let tab = self.rho_tab.as_ptr() as *const f64;
             let (k0, k1) = (*nl.start.get_unchecked(i) as usize, *nl.start.get_unchecked(i + 1) as usize);
             let mut own = 0.0;
             let mut kept = 0;
@@ -441,20 +469,23 @@ impl Eam {
                         *near_s.add(k0 + kept) = code;
                         kept += 1;
                         let (m, p) = self.lookup(rsq.sqrt());
-                        let tt = row + *typ.get_unchecked(j) as usize;
-                        let idx = m * self.ntt + tt;
-                        prefetch(self.rho_tab.as_ptr().add(idx) as *const i8);
+                        let ej = *el.get_unchecked(j) as usize;
+                        let at = m * self.ne;
+                        prefetch(tab.add(at * 4) as *const i8);
                         *sw.j.get_unchecked_mut(nb) = j as u32;
-                        *sw.t.get_unchecked_mut(nb) = idx as u32;
+                        *sw.t.get_unchecked_mut(nb) = ((at + ej) * 4) as u32;
+                        *sw.u.get_unchecked_mut(nb) = ((at + ei) * 4) as u32;
                         *sw.p.get_unchecked_mut(nb) = p;
                         nb += 1;
                     }
                 }
                 for e in 0..nb {
                     let p = *sw.p.get_unchecked(e);
-                    let c = &self.rho_tab.get_unchecked(*sw.t.get_unchecked(e) as usize).0;
-                    own += ((c[0] * p + c[1]) * p + c[2]) * p + c[3];
-                    let b = ((c[4] * p + c[5]) * p + c[6]) * p + c[7];
+                    // ρ_{e_j} at i, ρ_{e_i} at j
+                    let c = tab.add(*sw.t.get_unchecked(e) as usize);
+                    own += ((*c * p + *c.add(1)) * p + *c.add(2)) * p + *c.add(3);
+                    let c = tab.add(*sw.u.get_unchecked(e) as usize);
+                    let b = ((*c * p + *c.add(1)) * p + *c.add(2)) * p + *c.add(3);
                     let j = *sw.j.get_unchecked(e) as usize;
                     let dst = if j < hi { rho.add(j) } else { spill.add(j - hi) };
                     *dst += b;
@@ -474,7 +505,7 @@ impl Eam {
         &self,
         i: usize,
         x: &[[f64; 3]],
-        typ: &[u32],
+        el: &[u32],
         fp: &[f64],
         nl: &NeighborList,
         (near_j, near_s, near_len): (&[u32], &[u8], &[u32]),
@@ -490,7 +521,7 @@ impl Eam {
         unsafe {
             let xi = *x.get_unchecked(i);
             let fpi = *fp.get_unchecked(i);
-            let row = *typ.get_unchecked(i) as usize * self.nt;
+            let row = *el.get_unchecked(i) as usize * self.ne;
             let k0 = *nl.start.get_unchecked(i) as usize;
             let k1 = k0 + *near_len.get_unchecked(i) as usize;
             let mut own = [0.0f64; 3];
@@ -508,7 +539,7 @@ impl Eam {
                     let r = (d0 * d0 + d1 * d1 + d2 * d2).sqrt();
                     // within the cutoff: the density pass tested this very distance
                     let (m, p) = self.lookup(r);
-                    let idx = m * self.ntt + row + *typ.get_unchecked(j) as usize;
+                    let idx = m * self.nee + row + *el.get_unchecked(j) as usize;
                     prefetch(self.frc_tab.as_ptr().add(idx) as *const i8);
                     prefetch((self.frc_tab.as_ptr().add(idx) as *const i8).add(64));
                     *sw.j.get_unchecked_mut(nb) = j as u32;
@@ -563,7 +594,7 @@ impl Eam {
         let shifts = nl.shift_table(&sys.bx);
         let mut e: Vec<f64> = (0..n).map(|i| self.embed(sys.typ[i] as usize, ws.rho[i]).0).collect();
         for i in 0..n {
-            let row = sys.typ[i] as usize * self.nt;
+            let row = self.elem[sys.typ[i] as usize] as usize * self.ne;
             for k in nl.start[i] as usize..nl.start[i + 1] as usize {
                 let j = nl.j[k] as usize;
                 let sh = shifts[nl.s[k] as usize];
@@ -572,7 +603,7 @@ impl Eam {
                 if rsq < self.cutsq {
                     let r = rsq.sqrt();
                     let (m, p) = unsafe { self.lookup(r) }; // SAFETY: rsq < cutsq
-                    let c = &self.frc_tab[m * self.ntt + row + sys.typ[j] as usize].0;
+                    let c = &self.frc_tab[m * self.nee + row + self.elem[sys.typ[j] as usize] as usize].0;
                     let phi = (((c[9] * p + c[10]) * p + c[11]) * p + c[12]) / r;
                     e[i] += 0.5 * phi;
                     e[j] += 0.5 * phi;

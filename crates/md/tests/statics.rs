@@ -95,3 +95,36 @@ fn raw_point_defect_energies() {
         assert!((e - e_ref).abs() < 1e-3, "{name}: {e} vs {e_ref}");
     }
 }
+
+/// The tables are by element: a crystal whose upper half is labelled with types of its own (as a
+/// bicrystal's grain B is), mapped to the same two elements, has the energy, forces and virial of
+/// the two-type crystal bit for bit; the labels are not physics.
+#[test]
+fn types_of_the_same_element_share_its_tables() {
+    let Some(eam2) = nial() else { return };
+    let (names, masses) = names();
+    let mut sys = Lattice::new(LatticeKind::B2, 2.8319899).build([6, 6, 6], &names, &masses);
+    for (k, x) in sys.x.iter_mut().enumerate() {
+        // off the lattice, so that many table intervals are used
+        x[0] += 0.11 * (k as f64 * 0.7).sin();
+        x[1] += 0.09 * (k as f64 * 1.3).cos();
+        x[2] += 0.07 * (k as f64 * 2.1).sin();
+    }
+    let base = sinterscale_md::force::evaluate(&sys, &eam2).unwrap();
+    let mut four = sys.clone();
+    let half = four.bx.len[2] / 2.0;
+    for i in 0..four.len() {
+        if four.x[i][2] > half {
+            four.typ[i] += 2;
+        }
+    }
+    four.type_names.extend(names.clone());
+    four.type_mass.extend(masses.clone());
+    let eam4 = Eam::new(eam2.tables.clone(), vec![0, 1, 0, 1]).unwrap();
+    let split = sinterscale_md::force::evaluate(&four, &eam4).unwrap();
+    assert!(split.types.iter().any(|&t| t >= 2), "the relabelling took");
+    assert_eq!(split.energy.to_bits(), base.energy.to_bits(), "{} vs {}", split.energy, base.energy);
+    assert_eq!(split.forces, base.forces);
+    assert_eq!(split.virial, base.virial);
+    assert_eq!(split.per_atom_energy, base.per_atom_energy);
+}
