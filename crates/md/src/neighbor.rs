@@ -18,6 +18,15 @@ use rayon::prelude::*;
 
 const BUILD_CHUNK: usize = 512;
 
+/// The binning of a list build: bins per dimension, their widths, and the stencil's reach in bins
+/// (or, along a dimension of one bin, in periodic images).
+struct Grid {
+    nb: [usize; 3],
+    reach: [i32; 3],
+    width: [f64; 3],
+    rcs: f64,
+}
+
 #[derive(Debug, Clone, Default)]
 pub struct NeighborList {
     pub cutoff: f64,
@@ -53,10 +62,10 @@ impl NeighborList {
     pub fn build(&mut self, sys: &mut System) -> Result<(), MdError> {
         sys.wrap_all();
         if self.sort {
-            let (nc, _) = self.grid(&sys.bx, sys.len())?;
-            if nc.iter().any(|&n| n >= 3) {
-                let cell = cell_indices(&sys.bx, &sys.x, nc);
-                let order = counting_sort(&cell, nc[0] * nc[1] * nc[2]);
+            let nb = self.grid(&sys.bx, sys.len())?.nb;
+            if nb.iter().any(|&n| n >= 3) {
+                let cell = cell_indices(&sys.bx, &sys.x, nb);
+                let order = counting_sort(&cell, nb[0] * nb[1] * nb[2]);
                 sys.permute(&order);
             }
         }
@@ -75,46 +84,58 @@ impl NeighborList {
         self.make_pairs()
     }
 
-    /// Cells per dimension (each at least cutoff + skin wide) for `n` atoms in `bx`.
-    fn grid(&self, bx: &SimBox, n: usize) -> Result<([usize; 3], f64), MdError> {
+    /// The bins for `n` atoms in `bx`: per dimension, bins at least half of cutoff + skin wide
+    /// (as LAMMPS bins), visited ±2 around an atom's own; a dimension too short for five bins
+    /// takes bins a whole cutoff + skin wide (±1, at least three), and one shorter still a single
+    /// bin whose neighbours come from the periodic images.
+    fn grid(&self, bx: &SimBox, n: usize) -> Result<Grid, MdError> {
         let rcs = self.cutoff + self.skin;
         if rcs.is_nan() || rcs <= 0.0 {
             return Err(MdError::Invalid(format!("neighbour cutoff {rcs} must be positive")));
         }
         let w = bx.widths();
-        let mut nc = [1usize; 3];
+        let mut nb = [1usize; 3];
         for d in 0..3 {
             if w[d].is_nan() || w[d] <= 0.0 {
                 return Err(MdError::Invalid(format!("box length {} along {} must be positive", w[d], "xyz".as_bytes()[d] as char)));
             }
-            nc[d] = ((w[d] / rcs).floor() as usize).clamp(1, 1 << 10);
-            // fewer than 3 cells cannot use the ±1 stencil with wrap-around: one cell, and the
-            // neighbours along d come from the periodic images instead
-            if nc[d] < 3 {
-                nc[d] = 1;
+            nb[d] = ((2.0 * w[d] / rcs).floor() as usize).clamp(1, 1 << 11);
+        }
+        // A sparse box (a huge lattice constant, a blown-up NPT box) would get more bins than
+        // atoms, up to 2^33 of them: wider bins find the same pairs, so the grid is coarsened to
+        // at most 4 bins per atom (dense systems hold ~2 atoms per bin and are not touched).
+        let max_bins = (4 * n).max(27);
+        while nb.iter().product::<usize>() > max_bins {
+            let d = (0..3).max_by_key(|&d| nb[d]).expect("three dimensions");
+            nb[d] /= 2;
+        }
+        let mut reach = [1i32; 3];
+        for d in 0..3 {
+            // the stencil ±m must not wrap onto itself: 2m + 1 distinct bins, else a wider bin
+            let m = |nb: usize| (rcs * nb as f64 / w[d]).ceil() as usize;
+            if nb[d] < 2 * m(nb[d]) + 1 {
+                nb[d] = ((w[d] / rcs).floor() as usize).min(nb[d]);
+            }
+            if nb[d] >= 3 && nb[d] >= 2 * m(nb[d]) + 1 {
+                reach[d] = m(nb[d]) as i32;
+            } else {
+                nb[d] = 1;
+                reach[d] = (rcs / bx.len[d]).ceil() as i32;
             }
         }
-        // A sparse box (a huge lattice constant, a blown-up NPT box) would get more cells than
-        // atoms, up to 2^30 of them: wider cells find the same pairs, so the grid is coarsened to
-        // at most 4 cells per atom (dense systems hold ~20 atoms per cell and are not touched).
-        let max_cells = (4 * n).max(27);
-        while nc.iter().product::<usize>() > max_cells {
-            let d = (0..3).max_by_key(|&d| nc[d]).expect("three dimensions");
-            nc[d] = if nc[d] / 2 >= 3 { nc[d] / 2 } else { 1 };
-        }
-        Ok((nc, rcs))
+        Ok(Grid { nb, reach, width: std::array::from_fn(|d| w[d] / nb[d] as f64), rcs })
     }
 
     fn make_pairs(&mut self) -> Result<(), MdError> {
         let bx = self.box_ref.expect("box set before make_pairs");
         let n = self.x_ref.len();
-        let (nc, rcs) = self.grid(&bx, n)?;
+        let g = self.grid(&bx, n)?;
+        let (nb, rcs) = (g.nb, g.rcs);
         check_memory(n, bx.len.iter().product(), rcs).map_err(MdError::Invalid)?;
         let rcs2 = rcs * rcs;
         let x = &self.x_ref;
-        // Image table: ±1 along a dimension with a cell stencil, ±ceil(rcs/L) along a dimension
-        // of one cell.
-        let nimg: [i32; 3] = std::array::from_fn(|d| if nc[d] >= 3 { 1 } else { (rcs / bx.len[d]).ceil() as i32 });
+        // Image table: ±1 along a dimension of bins, ±ceil(rcs/L) along a dimension of one bin.
+        let nimg: [i32; 3] = std::array::from_fn(|d| if nb[d] > 1 { 1 } else { g.reach[d] });
         let count = nimg.iter().map(|&m| 2 * m as usize + 1).product::<usize>();
         if count > 255 {
             return Err(MdError::Invalid(format!(
@@ -136,22 +157,78 @@ impl NeighborList {
             ((im[0] + nimg[0]) + w[0] * ((im[1] + nimg[1]) + w[1] * (im[2] + nimg[2]))) as u8
         };
         let shifts: Vec<[f64; 3]> = images.iter().map(|&im| bx.shift(im)).collect();
-        let cell = cell_indices(&bx, x, nc);
-        let ncell = nc[0] * nc[1] * nc[2];
-        let order = counting_sort(&cell, ncell);
-        let mut cstart = vec![0u32; ncell + 1];
+        let cell = cell_indices(&bx, x, nb);
+        let nbins = nb[0] * nb[1] * nb[2];
+        let order = counting_sort(&cell, nbins);
+        let mut bstart = vec![0u32; nbins + 1];
         for &c in &cell {
-            cstart[c as usize + 1] += 1;
+            bstart[c as usize + 1] += 1;
         }
-        for c in 0..ncell {
-            cstart[c + 1] += cstart[c];
+        for c in 0..nbins {
+            bstart[c + 1] += bstart[c];
         }
-        let idx = |c: [usize; 3]| c[0] + nc[0] * (c[1] + nc[1] * c[2]);
-        // Per dimension, the (cell offset or image) steps to visit: a stencil dimension steps
-        // over the neighbouring cells (wrapping with image ±1); a one-cell dimension over its
-        // images. Every (i, j, image) within reach is then met once from each side, and the
-        // half list keeps j > i (and, for j = i, the lexicographically positive image).
-        let steps: [Vec<i32>; 3] = std::array::from_fn(|d| (-nimg[d]..=nimg[d]).collect());
+        // The stencil, as rows along x: for each (y, z) offset, the x offsets ±kx whose nearest
+        // points are within cutoff + skin (the corners of the ±2 cube drop out when bins are wider
+        // than half of it). Along x a row's bins are consecutive, so their atoms are one range of
+        // the bin-sorted order (or two or three where the row wraps). Every (i, j, image) within
+        // reach is then met once from each side, and the half list keeps j > i (and, for j = i,
+        // the lexicographically positive image).
+        let gap2 = |d: usize, o: i32| {
+            let w = if nb[d] > 1 { g.width[d] } else { bx.len[d] };
+            let gap = (o.abs() - 1).max(0) as f64 * w;
+            gap * gap
+        };
+        let mut rows: Vec<(i32, i32, i32)> = Vec::new();
+        for sz in -g.reach[2]..=g.reach[2] {
+            for sy in -g.reach[1]..=g.reach[1] {
+                let kx = (0..=g.reach[0]).rev().find(|&ox| gap2(0, ox) + gap2(1, sy) + gap2(2, sz) < rcs2);
+                if let Some(kx) = kx {
+                    rows.push((sy, sz, kx));
+                }
+            }
+        }
+        let wrap = |d: usize, v: i32| -> (usize, i32) {
+            let m = nb[d] as i32;
+            if v < 0 {
+                ((v + m) as usize, -1)
+            } else if v >= m {
+                ((v - m) as usize, 1)
+            } else {
+                (v as usize, 0)
+            }
+        };
+        // The stencil of bin `ci` as runs of bins (first, past the last, image code).
+        let runs_of = |ci: usize, out: &mut Vec<(u32, u32, u8)>| {
+            out.clear();
+            let c3 = [ci % nb[0], (ci / nb[0]) % nb[1], ci / (nb[0] * nb[1])];
+            for &(sy, sz, kx) in &rows {
+                let (cy, iy) = if nb[1] > 1 { wrap(1, c3[1] as i32 + sy) } else { (0, sy) };
+                let (cz, iz) = if nb[2] > 1 { wrap(2, c3[2] as i32 + sz) } else { (0, sz) };
+                let base = (nb[0] * (cy + nb[1] * cz)) as u32;
+                if nb[0] > 1 {
+                    let (lo, hi) = (c3[0] as i32 - kx, c3[0] as i32 + kx);
+                    let m = nb[0] as i32;
+                    for (a, b, ix) in [(lo, hi.min(-1), -1), (lo.max(0), hi.min(m - 1), 0), (lo.max(m), hi, 1)] {
+                        if a <= b {
+                            let off = if ix < 0 {
+                                m
+                            } else if ix > 0 {
+                                -m
+                            } else {
+                                0
+                            };
+                            out.push((base + (a + off) as u32, base + (b + off) as u32 + 1, code_of([ix, iy, iz])));
+                        }
+                    }
+                } else {
+                    for ix in -kx..=kx {
+                        out.push((base, base + 1, code_of([ix, iy, iz])));
+                    }
+                }
+            }
+        };
+        // whether the atoms are in bin order (as `build` leaves them): then a run's atoms ascend
+        let sorted = order.iter().enumerate().all(|(k, &j)| k == j);
         let chunks: Vec<(Vec<u32>, Vec<u32>, Vec<u8>)> = (0..n.div_ceil(BUILD_CHUNK))
             .into_par_iter()
             .map(|ch| {
@@ -159,51 +236,52 @@ impl NeighborList {
                 let mut cnt = Vec::with_capacity(hi - lo);
                 let mut js = Vec::new();
                 let mut ss = Vec::new();
+                let mut runs = Vec::with_capacity(3 * rows.len());
+                let mut runs_bin = usize::MAX;
                 for i in lo..hi {
                     let before = js.len();
                     let ci = cell[i] as usize;
-                    let c3 = [ci % nc[0], (ci / nc[0]) % nc[1], ci / (nc[0] * nc[1])];
+                    // the atoms are sorted by bin, so consecutive rows share their stencil
+                    if ci != runs_bin {
+                        runs_of(ci, &mut runs);
+                        runs_bin = ci;
+                    }
                     let xi = x[i];
-                    for &sz in &steps[2] {
-                        for &sy in &steps[1] {
-                            for &sx in &steps[0] {
-                                let off = [sx, sy, sz];
-                                let mut cc = [0usize; 3];
-                                let mut im = [0i32; 3];
-                                for d in 0..3 {
-                                    if nc[d] >= 3 {
-                                        let v = c3[d] as i32 + off[d];
-                                        if v < 0 {
-                                            cc[d] = (v + nc[d] as i32) as usize;
-                                            im[d] = -1;
-                                        } else if v >= nc[d] as i32 {
-                                            cc[d] = (v - nc[d] as i32) as usize;
-                                            im[d] = 1;
-                                        } else {
-                                            cc[d] = v as usize;
-                                        }
-                                    } else {
-                                        cc[d] = 0;
-                                        im[d] = off[d];
-                                    }
-                                }
-                                let code = code_of(im);
-                                let sh = shifts[code as usize];
-                                let self_image_kept = (im[2], im[1], im[0]) > (0, 0, 0);
-                                let c = idx(cc);
-                                for &j in &order[cstart[c] as usize..cstart[c + 1] as usize] {
-                                    if j < i || (j == i && !self_image_kept) {
-                                        continue;
-                                    }
-                                    let d0 = xi[0] - x[j][0] - sh[0];
-                                    let d1 = xi[1] - x[j][1] - sh[1];
-                                    let d2 = xi[2] - x[j][2] - sh[2];
-                                    if d0 * d0 + d1 * d1 + d2 * d2 < rcs2 {
-                                        js.push(j as u32);
-                                        ss.push(code);
-                                    }
-                                }
-                            }
+                    for &(b0, b1, code) in &runs {
+                        let atoms = &order[bstart[b0 as usize] as usize..bstart[b1 as usize] as usize];
+                        let (Some(&first), Some(&last)) = (atoms.first(), atoms.last()) else { continue };
+                        // a run's atoms ascend when the atoms are sorted by bin: a run wholly
+                        // below i holds no pair of row i
+                        if sorted && last < i {
+                            continue;
+                        }
+                        let sh = shifts[code as usize];
+                        let im = images[code as usize];
+                        let self_image_kept = (im[2], im[1], im[0]) > (0, 0, 0);
+                        // candidates below i are skipped: all of them where the run starts past
+                        // i, by a binary search where the atoms are sorted, else one by one
+                        let from = if first > i || !sorted { 0 } else { atoms.partition_point(|&j| j < i) };
+                        let atoms = &atoms[from..];
+                        // Branch-free: every candidate is written, and the count advances over
+                        // those within reach (a branch on the distance mispredicts for ~40 % of
+                        // them, which was a third of the build).
+                        js.reserve(atoms.len());
+                        ss.reserve(atoms.len());
+                        let (sj, sc) = (&mut js.spare_capacity_mut()[..atoms.len()], &mut ss.spare_capacity_mut()[..atoms.len()]);
+                        let mut kept = 0;
+                        for &j in atoms {
+                            let d0 = xi[0] - x[j][0] - sh[0];
+                            let d1 = xi[1] - x[j][1] - sh[1];
+                            let d2 = xi[2] - x[j][2] - sh[2];
+                            let within = d0 * d0 + d1 * d1 + d2 * d2 < rcs2;
+                            sj[kept].write(j as u32);
+                            sc[kept].write(code);
+                            kept += (within & ((j > i) | ((j == i) & self_image_kept))) as usize;
+                        }
+                        // SAFETY: the first `kept` spare slots of both were written just above.
+                        unsafe {
+                            js.set_len(js.len() + kept);
+                            ss.set_len(ss.len() + kept);
                         }
                     }
                     cnt.push((js.len() - before) as u32);
@@ -357,13 +435,13 @@ mod tests {
     fn sparse_huge_box_gets_a_grid_bounded_by_its_atoms() {
         let mut sys = Lattice::new(LatticeKind::B2, 1e5).build([2, 2, 2], &["Ni".into(), "Al".into()], &[58.71, 26.982]);
         let mut nl = NeighborList::new(4.5, 1.0);
-        let (nc, _) = nl.grid(&sys.bx, sys.len()).unwrap();
-        assert!(nc.iter().product::<usize>() <= 4 * 16, "{nc:?}");
+        let nb = nl.grid(&sys.bx, sys.len()).unwrap().nb;
+        assert!(nb.iter().product::<usize>() <= 4 * 16, "{nb:?}");
         nl.build(&mut sys).unwrap();
         assert_eq!(nl.pairs(), 0);
-        // and a dense crystal keeps its grid (8 cells of 2.87·20/6.5 Å along each axis)
+        // and a dense crystal keeps its grid (bins of at least half of 5.5 Å: 57.4 Å / 2.75 Å)
         let dense = Lattice::new(LatticeKind::B2, 2.87).build([20, 20, 20], &["Ni".into(), "Al".into()], &[58.71, 26.982]);
-        assert_eq!(nl.grid(&dense.bx, dense.len()).unwrap().0, [10, 10, 10]);
+        assert_eq!(nl.grid(&dense.bx, dense.len()).unwrap().nb, [20, 20, 20]);
     }
 
     /// A tiny lattice constant puts thousands of atoms inside one cutoff sphere: the pair list
@@ -379,6 +457,83 @@ mod tests {
         assert!(((a + p) / 16000.0 - 1536.0).abs() < 10.0, "{}", (a + p) / 16000.0);
     }
 
+    /// The pairs (i, j, image) within `rc`, i <= j, by brute force over enough images.
+    fn brute_pairs(sys: &System, rc: f64) -> std::collections::BTreeSet<(usize, usize, [i32; 3])> {
+        let m: [i32; 3] = std::array::from_fn(|d| (rc / sys.bx.len[d]).ceil() as i32);
+        let mut set = std::collections::BTreeSet::new();
+        for i in 0..sys.len() {
+            for j in i..sys.len() {
+                for c in -m[2]..=m[2] {
+                    for b in -m[1]..=m[1] {
+                        for a in -m[0]..=m[0] {
+                            if j == i && (c, b, a) <= (0, 0, 0) {
+                                continue;
+                            }
+                            let sh = sys.bx.shift([a, b, c]);
+                            let d: [f64; 3] = std::array::from_fn(|k| sys.x[i][k] - sys.x[j][k] - sh[k]);
+                            if d.iter().map(|v| v * v).sum::<f64>() < rc * rc {
+                                set.insert((i, j, [a, b, c]));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        set
+    }
+
+    /// Random atoms in boxes from 0.6 to 6 times cutoff + skin along each axis: every binning
+    /// (one bin with several images, bins of a whole cutoff + skin visited ±1, bins of half of it
+    /// visited ±2 with the far corners dropped), atoms sorted by bin or left in their order. The
+    /// list must be exactly the brute-force set of (i, j, image), each once with j >= i.
+    #[test]
+    fn every_binning_lists_exactly_the_brute_force_pairs() {
+        let rcs = 5.5;
+        let mut seed = 7u64;
+        let mut uniform = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        // (box / (cutoff + skin), most atoms): the grids are [1, 1, 1] (images ±2, ±1, ±1),
+        // [5, 6, 1], [9, 1, 12], [1, 5, 7], [12, 10, 8], and for the sparse box (40 atoms, at
+        // most 160 bins) [6, 6, 3], with bins of a whole cutoff + skin and a ±1 stencil
+        let shapes = [
+            ([0.6, 1.5, 2.3], 400),
+            ([2.6, 3.1, 1.2], 400),
+            ([4.7, 0.8, 6.0], 400),
+            ([2.05, 2.55, 3.9], 400),
+            ([6.0, 5.2, 4.4], 400),
+            ([6.0, 6.0, 6.0], 40),
+        ];
+        for (k, &(f, most)) in shapes.iter().enumerate() {
+            for sort in [true, false] {
+                let len: [f64; 3] = std::array::from_fn(|d| f[d] * rcs);
+                let vol: f64 = len.iter().product();
+                // a solid's density (0.085 Å⁻³) where the brute force stays small, else sparser
+                let n = ((0.085 * vol) as usize).clamp(2, most);
+                let mut sys = System::new(SimBox::orthogonal([0.0; 3], len), vec!["Ni".into()], vec![58.71]);
+                for _ in 0..n {
+                    let p = [uniform() * len[0], uniform() * len[1], uniform() * len[2]];
+                    sys.push(0, p);
+                }
+                let mut nl = NeighborList::new(rcs - 1.0, 1.0);
+                nl.sort = sort;
+                nl.build(&mut sys).unwrap();
+                let mut got = std::collections::BTreeSet::new();
+                for i in 0..sys.len() {
+                    for p in nl.start[i] as usize..nl.start[i + 1] as usize {
+                        let j = nl.j[p] as usize;
+                        assert!(j >= i, "shape {k}: pair ({i}, {j}) in the lower row");
+                        assert!(got.insert((i, j, nl.images[nl.s[p] as usize])), "shape {k}: pair ({i}, {j}) listed twice");
+                    }
+                }
+                let want = brute_pairs(&sys, rcs);
+                assert!(!want.is_empty(), "shape {k}: no pairs to test");
+                assert_eq!(got, want, "shape {k} (grid {:?}, sorted {sort})", nl.grid(&sys.bx, n).unwrap().nb);
+            }
+        }
+    }
+
     /// A slab (a bicrystal's shape): too thin for a cell stencil along x and y, long along z.
     /// The list must hold exactly the brute-force pairs with their images, each once, j >= i.
     #[test]
@@ -390,7 +545,8 @@ mod tests {
         }
         let mut nl = NeighborList::new(4.5, 1.0);
         nl.build(&mut sys).unwrap();
-        assert_eq!(nl.grid(&sys.bx, sys.len()).unwrap().0, [1, 1, 4]);
+        // x (5.74 Å) and y (8.61 Å) are too short for three bins of 5.5 Å; z has nine of 2.87 Å
+        assert_eq!(nl.grid(&sys.bx, sys.len()).unwrap().nb, [1, 1, 9]);
         assert_eq!(nl.pairs(), brute_count(&sys, 5.5));
         let shifts = nl.shift_table(&sys.bx);
         let mut seen = std::collections::HashSet::new();
