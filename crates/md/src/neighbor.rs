@@ -116,7 +116,7 @@ impl NeighborList {
             if nb[d] < 2 * m(nb[d]) + 1 {
                 nb[d] = ((w[d] / rcs).floor() as usize).min(nb[d]);
             }
-            if nb[d] >= 3 && nb[d] >= 2 * m(nb[d]) + 1 {
+            if nb[d] >= 3 && nb[d] > 2 * m(nb[d]) {
                 reach[d] = m(nb[d]) as i32;
             } else {
                 nb[d] = 1;
