@@ -455,29 +455,34 @@ impl Eam {
             while kb < k1 {
                 let ke = (kb + SWEEP).min(k1);
                 let mut nb = 0;
+                // Branch-free compaction of the pairs within the cutoff (about 40 % of a list
+                // row is skin, and which pairs are is a coin toss the predictor loses): every
+                // pair is written at the kept count, which advances over those within.
                 for k in kb..ke {
-                    let j = *nl.j.get_unchecked(k) as usize;
+                    let j = *nl.j.get_unchecked(k);
                     let code = *nl.s.get_unchecked(k);
                     let sh = shifts.get_unchecked(code as usize);
-                    let xj = x.get_unchecked(j);
+                    let xj = x.get_unchecked(j as usize);
                     let d0 = xi[0] - xj[0] - sh[0];
                     let d1 = xi[1] - xj[1] - sh[1];
                     let d2 = xi[2] - xj[2] - sh[2];
                     let rsq = d0 * d0 + d1 * d1 + d2 * d2;
-                    if rsq < self.cutsq {
-                        *near_j.add(k0 + kept) = j as u32;
-                        *near_s.add(k0 + kept) = code;
-                        kept += 1;
-                        let (m, p) = self.lookup(rsq.sqrt());
-                        let ej = *el.get_unchecked(j) as usize;
-                        let at = m * self.ne;
-                        prefetch(tab.add(at * 4) as *const i8);
-                        *sw.j.get_unchecked_mut(nb) = j as u32;
-                        *sw.t.get_unchecked_mut(nb) = ((at + ej) * 4) as u32;
-                        *sw.u.get_unchecked_mut(nb) = ((at + ei) * 4) as u32;
-                        *sw.p.get_unchecked_mut(nb) = p;
-                        nb += 1;
-                    }
+                    *near_j.add(k0 + kept) = j;
+                    *near_s.add(k0 + kept) = code;
+                    *sw.j.get_unchecked_mut(nb) = j;
+                    *sw.r.get_unchecked_mut(nb) = rsq;
+                    let within = (rsq < self.cutsq) as usize;
+                    kept += within;
+                    nb += within;
+                }
+                for e in 0..nb {
+                    let (m, p) = self.lookup(sw.r.get_unchecked(e).sqrt());
+                    let ej = *el.get_unchecked(*sw.j.get_unchecked(e) as usize) as usize;
+                    let at = m * self.ne;
+                    prefetch(tab.add(at * 4) as *const i8);
+                    *sw.t.get_unchecked_mut(e) = ((at + ej) * 4) as u32;
+                    *sw.u.get_unchecked_mut(e) = ((at + ei) * 4) as u32;
+                    *sw.p.get_unchecked_mut(e) = p;
                 }
                 for e in 0..nb {
                     let p = *sw.p.get_unchecked(e);
