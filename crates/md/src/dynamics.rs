@@ -12,8 +12,9 @@
 
 use crate::force::{Eam, ForceOutput, Workspace};
 use crate::neighbor::NeighborList;
-use crate::system::System;
+use crate::system::{System, PER_ATOM_MIN};
 use crate::MdError;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use sinterscale_core::constants::lammps_metal::{BOLTZ, FTM2V, MVV2E, NKTV2P};
 
@@ -428,24 +429,27 @@ impl Md {
         watch.check(self)
     }
 
+    // Kick and drift are per atom (the same numbers in any split): in parallel, since serial they
+    // left one of two threads idle for ~2 % of a step.
     fn kick(&mut self, dt: f64) {
         let dtf = 0.5 * dt * FTM2V;
         let sys = &mut self.sys;
-        for i in 0..sys.len() {
-            let c = dtf / sys.type_mass[sys.typ[i] as usize];
-            let (v, f) = (&mut sys.v[i], sys.f[i]);
+        let (mass, typ, f) = (&sys.type_mass, &sys.typ, &sys.f);
+        sys.v.par_iter_mut().with_min_len(PER_ATOM_MIN).enumerate().for_each(|(i, v)| {
+            let c = dtf / mass[typ[i] as usize];
+            let f = f[i];
             v[0] += c * f[0];
             v[1] += c * f[1];
             v[2] += c * f[2];
-        }
+        });
     }
 
     fn drift(&mut self, dt: f64) {
-        for (x, v) in self.sys.x.iter_mut().zip(self.sys.v.iter()) {
+        self.sys.x.par_iter_mut().with_min_len(PER_ATOM_MIN).zip(self.sys.v.par_iter()).for_each(|(x, v)| {
             x[0] += dt * v[0];
             x[1] += dt * v[1];
             x[2] += dt * v[2];
-        }
+        });
     }
 
     /// Adds Langevin friction and noise to the forces (LAMMPS `fix langevin`, Gaussian).

@@ -296,19 +296,28 @@ impl NeighborList {
         self.start.clear();
         self.start.reserve(n + 1);
         self.start.push(0);
-        self.j.clear();
-        self.j.reserve(total);
-        self.s.clear();
-        self.s.reserve(total);
         let mut acc = 0u32;
-        for (cnt, js, ss) in chunks {
-            for c in cnt {
+        for (cnt, _, _) in &chunks {
+            for &c in cnt {
                 acc += c;
                 self.start.push(acc);
             }
-            self.j.extend_from_slice(&js);
-            self.s.extend_from_slice(&ss);
         }
+        // the chunks' pairs copied into place in parallel (serial, the copy idled a thread)
+        self.j.resize(total, 0);
+        self.s.resize(total, 0);
+        let mut rest = (&mut self.j[..], &mut self.s[..]);
+        let mut parts = Vec::with_capacity(chunks.len());
+        for (_, js, ss) in &chunks {
+            let (j_here, j_rest) = std::mem::take(&mut rest.0).split_at_mut(js.len());
+            let (s_here, s_rest) = std::mem::take(&mut rest.1).split_at_mut(ss.len());
+            parts.push((j_here, s_here, js, ss));
+            rest = (j_rest, s_rest);
+        }
+        parts.into_par_iter().for_each(|(jd, sd, js, ss)| {
+            jd.copy_from_slice(js);
+            sd.copy_from_slice(ss);
+        });
         self.images = images;
         self.row_max_j = (0..n)
             .into_par_iter()
@@ -349,7 +358,8 @@ impl NeighborList {
 }
 
 fn cell_indices(bx: &SimBox, x: &[[f64; 3]], nc: [usize; 3]) -> Vec<u32> {
-    x.iter()
+    x.par_iter()
+        .with_min_len(crate::system::PER_ATOM_MIN)
         .map(|p| {
             let s = bx.to_frac(*p);
             let mut c = [0usize; 3];

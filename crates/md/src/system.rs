@@ -1,6 +1,11 @@
 //! Atoms as flat arrays, and the simulation box.
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+
+/// The fewest atoms a thread takes in the per-atom parallel loops (integration, wrapping,
+/// reordering): below that the hand-off costs more than the loop.
+pub const PER_ATOM_MIN: usize = 4096;
 
 /// A periodic simulation box. Today orthogonal: the cell is diag(len) with origin `lo`. The
 /// fields that a triclinic cell adds (tilt factors xy, xz, yz) would join here; all geometry goes
@@ -143,9 +148,7 @@ impl System {
     /// Wraps every atom into the box.
     pub fn wrap_all(&mut self) {
         let bx = self.bx;
-        for (x, im) in self.x.iter_mut().zip(self.image.iter_mut()) {
-            bx.wrap(x, im);
-        }
+        self.x.par_iter_mut().with_min_len(PER_ATOM_MIN).zip(self.image.par_iter_mut()).for_each(|(x, im)| bx.wrap(x, im));
     }
 
     /// Removes the atoms at the given indices.
@@ -160,8 +163,8 @@ impl System {
 
     /// Reorders (or subsets) every per-atom array: new atom k is old atom order[k].
     pub fn permute(&mut self, order: &[usize]) {
-        fn p<T: Copy>(v: &[T], o: &[usize]) -> Vec<T> {
-            o.iter().map(|&i| v[i]).collect()
+        fn p<T: Copy + Send + Sync>(v: &[T], o: &[usize]) -> Vec<T> {
+            o.par_iter().with_min_len(PER_ATOM_MIN).map(|&i| v[i]).collect()
         }
         self.x = p(&self.x, order);
         self.image = p(&self.image, order);
