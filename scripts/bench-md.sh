@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Side-by-side speed of sinterscale's MD engine and LAMMPS on the same cases, in one invocation.
-#   scripts/bench-md.sh [REPS]        (default 3 repetitions; env CASES="nial cu", THREADS="1 2")
+#   scripts/bench-md.sh [REPS]        (default 3 repetitions; env CASES="nial cu", THREADS="1 2",
+#                                     OMP=0 to skip LAMMPS's OpenMP runs)
 # Installs LAMMPS with $SINTERSCALE_SHARED/tools/install-lammps.sh when it is not there yet.
 # Prints every run's atom-steps/s, the medians, and the ratios to LAMMPS (plain and -sf opt).
 set -euo pipefail
@@ -38,6 +39,14 @@ for c in $cases; do
     # interleave the codes so that a change of machine load hits all of them alike
     x=$(lammps_rate "$in" "$pot" $n $s); rates[lammps]+="$x "; echo "$c rep $r lammps        $x atom-steps/s"
     x=$(lammps_rate "$in" "$pot" $n $s -sf opt); rates[opt]+="$x "; echo "$c rep $r lammps-sf-opt $x atom-steps/s"
+    if [ "${OMP:-1}" != 0 ]; then
+      # LAMMPS's own threading (OPENMP package) on this machine at this moment: what 2 threads
+      # can give here, beside our 2-thread ratio
+      o1=$(lammps_rate "$in" "$pot" $n $s -sf omp -pk omp 1); rates[omp1]+="$o1 "
+      o2=$(lammps_rate "$in" "$pot" $n $s -sf omp -pk omp 2); rates[omp2]+="$o2 "
+      rates[omppair]+="$(echo "$o2/$o1" | bc -l) "
+      echo "$c rep $r lammps-sf-omp-1t $o1 atom-steps/s; 2t $o2 atom-steps/s"
+    fi
     first=""
     for t in $threads; do
       x=$(ours_rate "$cfg" "$t"); rates[ours$t]+="$x "; echo "$c rep $r sinterscale-${t}t $x atom-steps/s"
@@ -60,5 +69,11 @@ for c in $cases; do
     printf "   %-18s median of the per-repetition ratios to our first thread count: x%.3f\n" "sinterscale ${t}t" \
       "$(tr ' ' '\n' <<<"${rates[pair$t]}" | grep . | median)"
   done
+  if [ "${OMP:-1}" != 0 ]; then
+    o1=$(tr ' ' '\n' <<<"${rates[omp1]}" | grep . | median)
+    o2=$(tr ' ' '\n' <<<"${rates[omp2]}" | grep . | median)
+    printf "   %-18s %10.0f atom-steps/s (1 thread), %.0f (2 threads): x%.3f; median of the per-repetition ratios x%.3f\n" \
+      "lammps -sf omp" "$o1" "$o2" "$(echo "$o2/$o1" | bc -l)" "$(tr ' ' '\n' <<<"${rates[omppair]}" | grep . | median)"
+  fi
   unset rates
 done
