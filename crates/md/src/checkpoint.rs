@@ -203,8 +203,8 @@ fn from_state_bytes(b: &[u8], path: &Path, eam: Arc<Eam>) -> Result<Md, MdError>
     let ev_valid = r.u()? != 0;
     let nh = NhState::from_slice(&r.fs()?).ok_or_else(|| r.err("integrator state"))?;
     let _pot = r.s()?;
-    if eam.type_elem.len() != nt {
-        return Err(MdError::Invalid(format!("checkpoint has {nt} atom types, the potential is bound to {}", eam.type_elem.len())));
+    if eam.type_elem().len() != nt {
+        return Err(MdError::Invalid(format!("checkpoint has {nt} atom types, the potential is bound to {}", eam.type_elem().len())));
     }
     if (eam.cutoff() - cutoff).abs() > 0.0 {
         return Err(MdError::Invalid(format!("checkpoint was written with cutoff {cutoff} Å, this potential has {}", eam.cutoff())));

@@ -277,11 +277,11 @@ impl Watch {
 impl Md {
     /// A new engine; `skin` in Å. Builds the neighbour list and evaluates the forces.
     pub fn new(sys: System, eam: std::sync::Arc<Eam>, skin: f64) -> Result<Md, MdError> {
-        if sys.ntypes() != eam.type_elem.len() {
+        if sys.ntypes() != eam.type_elem().len() {
             return Err(MdError::Invalid(format!(
                 "the system has {} atom types but the potential is bound to {}",
                 sys.ntypes(),
-                eam.type_elem.len()
+                eam.type_elem().len()
             )));
         }
         let nl = NeighborList::new(eam.cutoff(), skin);

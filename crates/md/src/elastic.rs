@@ -25,7 +25,7 @@ use std::sync::Arc;
 /// coordinates, repeated `n` times.
 fn oriented(eam: &Eam, cell: [f64; 3], basis: &[([f64; 3], u32)], n: [usize; 3], vacuum_z: f64) -> System {
     let names: Vec<String> = B2_SPECIES.iter().map(|s| s.to_string()).collect();
-    let masses: Vec<f64> = eam.type_elem.iter().map(|&e| eam.tables.elements[e].mass).collect();
+    let masses: Vec<f64> = eam.type_elem().iter().map(|&e| eam.tables.elements[e].mass).collect();
     let len = [cell[0] * n[0] as f64, cell[1] * n[1] as f64, cell[2] * n[2] as f64 + vacuum_z];
     let mut sys = System::new(SimBox::orthogonal([0.0; 3], len), names, masses);
     for i in 0..n[0] {

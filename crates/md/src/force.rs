@@ -59,12 +59,12 @@ struct Line16([f64; 16]);
 #[derive(Debug, Clone)]
 pub struct Eam {
     pub tables: EamTables,
-    /// Element index of each simulation type.
-    pub type_elem: Vec<usize>,
-    /// Elements, their ordered pairs, and each simulation type's element (the tables' index).
+    /// Element index of each simulation type (private: the kernel indexes its tables with it
+    /// unchecked, so it is fixed by `new`, which checked it).
+    type_elem: Vec<usize>,
+    /// Elements and their ordered pairs (the tables' index is by element).
     ne: usize,
     nee: usize,
-    elem: Vec<u32>,
     nr: usize,
     nrho: usize,
     rdr: f64,
@@ -179,6 +179,11 @@ impl<T> SyncPtr<T> {
 }
 
 impl Eam {
+    /// The element index of each simulation type.
+    pub fn type_elem(&self) -> &[usize] {
+        &self.type_elem
+    }
+
     /// Binds the tables to simulation types: `type_elem[t]` is the element of type t.
     pub fn new(tables: EamTables, type_elem: Vec<usize>) -> Result<Eam, MdError> {
         let ne = tables.elements.len();
@@ -207,7 +212,6 @@ impl Eam {
         if (nr + 1).checked_mul(16 * ne * ne).is_none_or(|w| w >= u32::MAX as usize) {
             return Err(MdError::Invalid(format!("potential tables too large: {nr} points for {ne} elements")));
         }
-        let elem: Vec<u32> = type_elem.iter().map(|&e| e as u32).collect();
         let nee = ne * ne;
         let mut rho_tab = vec![Line8::default(); ((nr + 1) * ne).div_ceil(2)];
         {
@@ -238,7 +242,6 @@ impl Eam {
         Ok(Eam {
             ne,
             nee,
-            elem,
             nr,
             nrho,
             rdr: 1.0 / tables.dr,
@@ -323,7 +326,7 @@ impl Eam {
         let typ = &sys.typ;
         // each atom's element, the tables' index (made per evaluation: no lookup per pair)
         ws.elem.clear();
-        ws.elem.extend(typ.iter().map(|&t| self.elem[t as usize]));
+        ws.elem.extend(typ.iter().map(|&t| self.type_elem[t as usize] as u32));
         let el = &ws.elem[..];
         // ---- density: rows by block, in parallel; then the spilled parts added in block order ----
         {
@@ -599,7 +602,7 @@ impl Eam {
         let shifts = nl.shift_table(&sys.bx);
         let mut e: Vec<f64> = (0..n).map(|i| self.embed(sys.typ[i] as usize, ws.rho[i]).0).collect();
         for i in 0..n {
-            let row = self.elem[sys.typ[i] as usize] as usize * self.ne;
+            let row = self.type_elem[sys.typ[i] as usize] * self.ne;
             for k in nl.start[i] as usize..nl.start[i + 1] as usize {
                 let j = nl.j[k] as usize;
                 let sh = shifts[nl.s[k] as usize];
@@ -608,7 +611,7 @@ impl Eam {
                 if rsq < self.cutsq {
                     let r = rsq.sqrt();
                     let (m, p) = unsafe { self.lookup(r) }; // SAFETY: rsq < cutsq
-                    let c = &self.frc_tab[m * self.nee + row + self.elem[sys.typ[j] as usize] as usize].0;
+                    let c = &self.frc_tab[m * self.nee + row + self.type_elem[sys.typ[j] as usize]].0;
                     let phi = (((c[9] * p + c[10]) * p + c[11]) * p + c[12]) / r;
                     e[i] += 0.5 * phi;
                     e[j] += 0.5 * phi;

@@ -27,7 +27,7 @@ pub const B2_SPECIES: [&str; 2] = ["Ni", "Al"];
 /// potential, ids 1..N in the builder's atom order (so `grain[id − 1]` is the grain of atom `id`).
 pub fn to_system(b: &Bicrystal, eam: &Eam) -> System {
     let names: Vec<String> = B2_SPECIES.iter().map(|s| s.to_string()).collect();
-    let masses: Vec<f64> = eam.type_elem.iter().map(|&e| eam.tables.elements[e].mass).collect();
+    let masses: Vec<f64> = eam.type_elem().iter().map(|&e| eam.tables.elements[e].mass).collect();
     let mut sys = System::new(SimBox::orthogonal([0.0; 3], b.box_lengths), names, masses);
     for (k, (p, s)) in b.positions.iter().zip(&b.species).enumerate() {
         sys.push_with_id(k as u64 + 1, *s as u32, *p);
@@ -45,7 +45,7 @@ pub fn b2_potential(tables: crate::eam::EamTables) -> Result<Arc<Eam>, MdError> 
 /// Perfect B2 relaxed to zero pressure: (lattice constant Å, per-atom energy eV).
 pub fn b2_reference(eam: &Arc<Eam>, a_guess: f64) -> Result<(f64, f64), MdError> {
     let names: Vec<String> = B2_SPECIES.iter().map(|s| s.to_string()).collect();
-    let masses: Vec<f64> = eam.type_elem.iter().map(|&e| eam.tables.elements[e].mass).collect();
+    let masses: Vec<f64> = eam.type_elem().iter().map(|&e| eam.tables.elements[e].mass).collect();
     let cells = 5;
     let sys = Lattice::new(LatticeKind::B2, a_guess).build([cells; 3], &names, &masses);
     let mut md = Md::new(sys, eam.clone(), 1.0)?;

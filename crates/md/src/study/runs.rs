@@ -108,7 +108,7 @@ pub(super) fn structure(
 
 pub(super) fn bulk_system(cfg: &StudyConfig, eam: &Arc<Eam>, a0: f64) -> Result<System, MdError> {
     let names: Vec<String> = B2_SPECIES.iter().map(|s| s.to_string()).collect();
-    let masses: Vec<f64> = eam.type_elem.iter().map(|&e| eam.tables.elements[e].mass).collect();
+    let masses: Vec<f64> = eam.type_elem().iter().map(|&e| eam.tables.elements[e].mass).collect();
     let mut sys = Lattice::new(LatticeKind::B2, a0).build(cfg.bulk.cells, &names, &masses);
     if cfg.bulk.vacancies > 0 {
         let t = B2_SPECIES.iter().position(|s| *s == cfg.bulk.vacancy_species).unwrap_or(0) as u32;
