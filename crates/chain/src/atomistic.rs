@@ -210,7 +210,8 @@ impl Stage for Atomistic {
             say(&line);
             return table1(line, CARD_AVERAGE);
         }
-        let summary = sinterscale_md::study::run_study(&cfg, &study_file, &mut |m: &str| say(&format!("  {m}")))?;
+        // on the chain's threads (--threads), its runs spread over them
+        let summary = env.pool.install(|| sinterscale_md::study::run_study(&cfg, &study_file, &mut |m: &str| say(&format!("  {m}"))))?;
         let gb: Vec<_> = summary.fits.iter().filter(|f| f.system.starts_with('[')).collect();
         // Fit for the DEM: Q known to max_q_err, at least three temperatures (a two-point fit has no
         // degrees of freedom left for its error), and every run in the diffusive regime (else its

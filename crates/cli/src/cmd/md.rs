@@ -291,6 +291,10 @@ pub fn run(cmd: Cmd, ctx: &Ctx) -> Result<()> {
                 let mut progress = |m: &str| ctx.progress(m);
                 let cfg = sinterscale_md::study::load(&config)?;
                 let ranks = sinterscale_core::ranks::current();
+                if ranks.size() == 1 {
+                    // one process: its runs spread over its threads
+                    return Ok(Some(sinterscale_md::study::run_study_with(&cfg, &config, &engine, &mut progress)?));
+                }
                 Ok(sinterscale_md::study::run_study_spread(&cfg, &config, &engine, ranks, &mut progress)?)
             };
             let s = match threads {

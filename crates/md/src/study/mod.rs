@@ -44,7 +44,7 @@ use report::finish;
 use runs::{bulk_system, one_run, structure};
 use sinterscale_core::config::Checker;
 use sinterscale_core::io::write_json;
-use sinterscale_core::ranks::{meet, Ranks, Single};
+use sinterscale_core::ranks::{meet, Local, Ranks, Single};
 use sinterscale_core::InputError;
 use std::path::Path;
 
@@ -146,9 +146,75 @@ pub fn run_file_with(file: &Path, engine: &Engine, progress: &mut dyn FnMut(&str
 /// [`run_study`] on the given engine. The LAMMPS engine writes its runs and results under
 /// `OUTPUT/lammps/` and shares the relaxed structures of `OUTPUT/structures/`, so the two
 /// engines' results of one study sit side by side.
+///
+/// With our engine and a thread pool of several threads ([`rayon::current_num_threads`]), the
+/// study's runs are spread over the threads, one run per thread at a time ([`spread_width`]
+/// of them, as ranks of a [`Local`] team, each on a pool of one thread): a bicrystal slab of a
+/// few thousand atoms gains little from a second thread inside its force loops, and a whole run
+/// per core is the cores' full speed. Each run is deterministic whatever its thread count, so
+/// the study's outputs are those of one thread, bit for bit.
 pub fn run_study_with(cfg: &StudyConfig, file: &Path, engine: &Engine, progress: &mut dyn FnMut(&str)) -> Result<StudySummary, MdError> {
-    let summary = run_study_spread(cfg, file, engine, &Single, progress)?;
-    Ok(summary.expect("one rank is the root"))
+    let width = match engine {
+        Engine::Native => spread_width(cfg, rayon::current_num_threads()),
+        // (LAMMPS spreads its own runs: --lammps "mpirun -np N lmp")
+        Engine::Lammps(_) => 1,
+    };
+    if width <= 1 {
+        let summary = run_study_spread(cfg, file, engine, &Single, progress)?;
+        return Ok(summary.expect("one rank is the root"));
+    }
+    let team = Local::team(width);
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    let results: Vec<Result<Option<StudySummary>, MdError>> = std::thread::scope(|s| {
+        let handles: Vec<_> = team
+            .into_iter()
+            .map(|rank| {
+                let tx = tx.clone();
+                s.spawn(move || {
+                    let pool = rayon::ThreadPoolBuilder::new()
+                        .num_threads(1)
+                        .build()
+                        .map_err(|e| MdError::Invalid(format!("starting a study thread: {e}")))?;
+                    pool.install(|| {
+                        run_study_spread(cfg, file, engine, &rank, &mut |m: &str| {
+                            let _ = tx.send(m.to_string());
+                        })
+                    })
+                })
+            })
+            .collect();
+        // the messages of every thread, in the order they come, on the caller's thread
+        drop(tx);
+        for m in rx {
+            progress(&m);
+        }
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err(MdError::Invalid("a study thread panicked".into())))).collect()
+    });
+    // a failing rank's own error, rather than the others' "rank k failed"
+    let mut first_err = None;
+    let mut summary = None;
+    for r in results {
+        match r {
+            Ok(Some(s)) => summary = Some(s),
+            Ok(None) => {}
+            Err(e) => {
+                let meeting = e.to_string().contains("(its messages say why)");
+                if first_err.as_ref().is_none_or(|(m, _)| *m && !meeting) {
+                    first_err = Some((meeting, e));
+                }
+            }
+        }
+    }
+    if let Some((_, e)) = first_err {
+        return Err(e);
+    }
+    Ok(summary.expect("rank 0 returns the summary"))
+}
+
+/// How many threads a study's runs are spread over on `threads` cores: one run each, no more
+/// threads than runs.
+pub fn spread_width(cfg: &StudyConfig, threads: usize) -> usize {
+    threads.min(cfg.systems.len() * cfg.temperatures_k.len()).max(1)
 }
 
 /// [`run_study_with`] spread over `ranks` ([`sinterscale_core::ranks`]): the boundaries are
@@ -390,12 +456,16 @@ window_ps = [0.05, 0.2]
         assert!(csv.lines().skip(1).all(|l| l.contains(",not_reached,")), "{csv}");
         assert!(!fit.all_diffusive && fit.temperatures == 2);
         assert!(full.fit_notes.iter().filter(|n| n.contains("upper bounds")).count() == 2, "{:?}", full.fit_notes);
-        // Interrupt the second run halfway through its production.
+        // Interrupt the second run halfway through its production (on one thread: spread over
+        // several, the other thread's run would go on to its end while this one unwinds).
+        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
         let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            run_file(&fb, &mut |m: &str| {
-                if m.contains("1673 K: production (NVT) 50 %") {
-                    panic!("interrupted");
-                }
+            one.install(|| {
+                run_file(&fb, &mut |m: &str| {
+                    if m.contains("1673 K: production (NVT) 50 %") {
+                        panic!("interrupted");
+                    }
+                })
             })
         }));
         assert!(r.is_err());
@@ -424,5 +494,80 @@ window_ps = [0.05, 0.2]
         assert!(log.iter().filter(|m| m.contains("re-analysing")).count() == 2, "{log:?}");
         assert!(!log.iter().any(|m| m.contains("production (NVT)")), "{log:?}");
         assert!(re.runs[0].series.iter().any(|s| s.region == "gb@1nm"));
+    }
+
+    /// The outputs of the study in `dir`, minus its wall times and its own path: the table, the
+    /// card and every run's result.
+    fn outputs(dir: &Path) -> Vec<(String, String)> {
+        let out = dir.join("out");
+        let mut files = vec![out.join("d_per_t.csv"), out.join("NiAl-md.toml")];
+        let mut runs: Vec<PathBuf> = std::fs::read_dir(out.join("runs")).unwrap().map(|e| e.unwrap().path().join("result.json")).collect();
+        runs.sort();
+        files.extend(runs);
+        files
+            .iter()
+            .map(|f| {
+                let text = std::fs::read_to_string(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+                let text = if f.extension().is_some_and(|x| x == "json") {
+                    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+                    v.as_object_mut().unwrap().remove("wall_s");
+                    v.to_string()
+                } else {
+                    text
+                };
+                (f.file_name().unwrap().to_string_lossy().into_owned(), text.replace(dir.to_string_lossy().as_ref(), "DIR"))
+            })
+            .collect()
+    }
+
+    /// A study spread over two threads (one run each) is the study made on one thread, bit for
+    /// bit; and so is a study that starts from the relaxed structure another study cached (a
+    /// rerun, another rank or thread): the cache held the atoms as the list build had reordered
+    /// them, while a fresh study ran from the unordered ones, so the two differed after a few
+    /// hundred steps.
+    #[test]
+    fn a_study_on_two_threads_or_from_the_cache_is_the_one_thread_study() {
+        if !have_potential() {
+            return;
+        }
+        let d = tempfile::tempdir().unwrap();
+        let study = |name: &str, threads: usize, cache_from: Option<&Path>| {
+            let dir = d.path().join(name);
+            std::fs::create_dir_all(&dir).unwrap();
+            if let Some(src) = cache_from {
+                std::fs::create_dir_all(dir.join("out/structures")).unwrap();
+                for e in std::fs::read_dir(src.join("out/structures")).unwrap() {
+                    let e = e.unwrap();
+                    std::fs::copy(e.path(), dir.join("out/structures").join(e.file_name())).unwrap();
+                }
+            }
+            let file = write(&dir, "study.toml", TINY);
+            let mut log = Vec::new();
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| run_file(&file, &mut |m: &str| log.push(m.to_string()))).unwrap();
+            // relaxed once (by one thread when spread), or not at all from the cache
+            let scans = log.iter().filter(|m| m.contains("translation scan")).count();
+            assert_eq!(scans, usize::from(cache_from.is_none()), "{name}: {log:?}");
+            (dir, log)
+        };
+        let (one, _) = study("one", 1, None);
+        let cfg = load(&one.join("study.toml")).unwrap();
+        assert_eq!(spread_width(&cfg, 2), 2, "two runs on two threads");
+        assert_eq!(spread_width(&cfg, 8), 2, "no more threads than runs");
+        assert_eq!(spread_width(&cfg, 1), 1);
+        let want = outputs(&one);
+        assert_eq!(want.len(), 4);
+        let (two, log) = study("two", 2, None);
+        // both runs' messages came through, from their two threads
+        assert!(["1623 K", "1673 K"].iter().all(|t| log.iter().any(|m| m.contains(t) && m.contains("production"))), "{log:?}");
+        let same = |got: Vec<(String, String)>, what: &str| {
+            assert_eq!(got.len(), want.len(), "{what}");
+            for ((f, a), (_, b)) in got.iter().zip(&want) {
+                assert!(a == b, "{what}: {f} differs:\n{a}\n--- one thread:\n{b}");
+            }
+        };
+        same(outputs(&two), "two threads");
+        let (cached, _) = study("cached", 1, Some(&one));
+        same(outputs(&cached), "from the cached structure");
     }
 }

@@ -100,10 +100,14 @@ pub(super) fn structure(
         orientation_b: [g.cell.b.x, g.cell.b.y, g.cell.b.z],
         scan: g.scan.iter().map(ScanRow::from).collect(),
     };
-    let md = Md::new(sys.clone(), eam.clone(), cfg.md.skin_a)?;
+    let md = Md::new(sys, eam.clone(), cfg.md.skin_a)?;
     write_checkpoint(&ck, &md, ConfigHash::of_value(&(boundary, &cfg.bicrystal, cfg.md.seed, cfg.md.skin_a)))?;
     write_json(&js, &info)?;
-    Ok((sys, info))
+    // The system as the cache holds it (wrapped and sorted by the list build), not as it was
+    // before: a study that reuses the cache (a rerun, another rank or thread) must start from the
+    // very same atoms in the same order, or its runs differ from a fresh study's in the last
+    // digits and then, by chaos, entirely.
+    Ok((md.sys, info))
 }
 
 pub(super) fn bulk_system(cfg: &StudyConfig, eam: &Arc<Eam>, a0: f64) -> Result<System, MdError> {
