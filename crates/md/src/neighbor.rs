@@ -65,7 +65,7 @@ impl NeighborList {
             let nb = self.grid(&sys.bx, sys.len())?.nb;
             if nb.iter().any(|&n| n >= 3) {
                 let cell = cell_indices(&sys.bx, &sys.x, nb);
-                let order = counting_sort(&cell, nb[0] * nb[1] * nb[2]);
+                let (order, _) = counting_sort(&cell, nb[0] * nb[1] * nb[2]);
                 sys.permute(&order);
             }
         }
@@ -112,7 +112,7 @@ impl NeighborList {
         let mut reach = [1i32; 3];
         for d in 0..3 {
             // the stencil ±m must not wrap onto itself: 2m + 1 distinct bins, else a wider bin
-            let m = |nb: usize| (rcs * nb as f64 / w[d]).ceil() as usize;
+            let m = |bins: usize| (rcs * bins as f64 / w[d]).ceil() as usize;
             if nb[d] < 2 * m(nb[d]) + 1 {
                 nb[d] = ((w[d] / rcs).floor() as usize).min(nb[d]);
             }
@@ -159,14 +159,7 @@ impl NeighborList {
         let shifts: Vec<[f64; 3]> = images.iter().map(|&im| bx.shift(im)).collect();
         let cell = cell_indices(&bx, x, nb);
         let nbins = nb[0] * nb[1] * nb[2];
-        let order = counting_sort(&cell, nbins);
-        let mut bstart = vec![0u32; nbins + 1];
-        for &c in &cell {
-            bstart[c as usize + 1] += 1;
-        }
-        for c in 0..nbins {
-            bstart[c + 1] += bstart[c];
-        }
+        let (order, bstart) = counting_sort(&cell, nbins);
         // The stencil, as rows along x: for each (y, z) offset, the x offsets ±kx whose nearest
         // points are within cutoff + skin (the corners of the ±2 cube drop out when bins are wider
         // than half of it). Along x a row's bins are consecutive, so their atoms are one range of
@@ -210,13 +203,8 @@ impl NeighborList {
                     let m = nb[0] as i32;
                     for (a, b, ix) in [(lo, hi.min(-1), -1), (lo.max(0), hi.min(m - 1), 0), (lo.max(m), hi, 1)] {
                         if a <= b {
-                            let off = if ix < 0 {
-                                m
-                            } else if ix > 0 {
-                                -m
-                            } else {
-                                0
-                            };
+                            // the bins past either end are the first or last ones of the next image
+                            let off = -ix * m;
                             out.push((base + (a + off) as u32, base + (b + off) as u32 + 1, code_of([ix, iy, iz])));
                         }
                     }
@@ -248,7 +236,7 @@ impl NeighborList {
                     }
                     let xi = x[i];
                     for &(b0, b1, code) in &runs {
-                        let atoms = &order[bstart[b0 as usize] as usize..bstart[b1 as usize] as usize];
+                        let atoms = &order[bstart[b0 as usize]..bstart[b1 as usize]];
                         let (Some(&first), Some(&last)) = (atoms.first(), atoms.last()) else { continue };
                         // a run's atoms ascend when the atoms are sorted by bin: a run wholly
                         // below i holds no pair of row i
@@ -372,8 +360,9 @@ fn cell_indices(bx: &SimBox, x: &[[f64; 3]], nc: [usize; 3]) -> Vec<u32> {
         .collect()
 }
 
-/// Stable counting sort: the atom indices in order of increasing key.
-fn counting_sort(key: &[u32], nkeys: usize) -> Vec<usize> {
+/// Stable counting sort: the atom indices in order of increasing key, and where each key's
+/// indices start in that order (`nkeys + 1` entries, the last one the length).
+fn counting_sort(key: &[u32], nkeys: usize) -> (Vec<usize>, Vec<usize>) {
     let mut start = vec![0usize; nkeys + 1];
     for &k in key {
         start[k as usize + 1] += 1;
@@ -381,12 +370,13 @@ fn counting_sort(key: &[u32], nkeys: usize) -> Vec<usize> {
     for c in 0..nkeys {
         start[c + 1] += start[c];
     }
+    let starts = start.clone();
     let mut out = vec![0usize; key.len()];
     for (i, &k) in key.iter().enumerate() {
         out[start[k as usize]] = i;
         start[k as usize] += 1;
     }
-    out
+    (out, starts)
 }
 
 #[cfg(test)]
@@ -394,32 +384,6 @@ mod tests {
     use super::*;
     use crate::lattice::{Lattice, LatticeKind};
     use crate::memory::memory_estimate;
-
-    fn brute_count(sys: &System, rc: f64) -> usize {
-        // All pairs (i<j) and self images within rc, over enough images.
-        let n = sys.len();
-        let m = [(rc / sys.bx.len[0]).ceil() as i32, (rc / sys.bx.len[1]).ceil() as i32, (rc / sys.bx.len[2]).ceil() as i32];
-        let mut c = 0;
-        for i in 0..n {
-            for j in i..n {
-                for a in -m[0]..=m[0] {
-                    for b in -m[1]..=m[1] {
-                        for k in -m[2]..=m[2] {
-                            if j == i && (k, b, a) <= (0, 0, 0) {
-                                continue;
-                            }
-                            let s = sys.bx.shift([a, b, k]);
-                            let d = [sys.x[i][0] - sys.x[j][0] - s[0], sys.x[i][1] - sys.x[j][1] - s[1], sys.x[i][2] - sys.x[j][2] - s[2]];
-                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < rc * rc {
-                                c += 1;
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        c
-    }
 
     #[test]
     fn cell_list_finds_every_pair() {
@@ -431,12 +395,12 @@ mod tests {
         }
         let mut nl = NeighborList::new(3.5, 1.0);
         nl.build(&mut sys).unwrap();
-        assert_eq!(nl.pairs(), brute_count(&sys, 4.5));
+        assert_eq!(nl.pairs(), brute_pairs(&sys, 4.5).len());
         // small box: brute-force path with several images
         let mut small = Lattice::new(LatticeKind::Fcc, 3.615).build([1, 1, 2], &["Cu".into()], &[63.55]);
         let mut nl = NeighborList::new(4.95, 1.0);
         nl.build(&mut small).unwrap();
-        assert_eq!(nl.pairs(), brute_count(&small, 5.95));
+        assert_eq!(nl.pairs(), brute_pairs(&small, 5.95).len());
     }
 
     /// Issue 13: a huge box (lattice constant 1e5 Å) asked for 1024³ cells (4 GB of cell starts);
@@ -557,7 +521,7 @@ mod tests {
         nl.build(&mut sys).unwrap();
         // x (5.74 Å) and y (8.61 Å) are too short for three bins of 5.5 Å; z has nine of 2.87 Å
         assert_eq!(nl.grid(&sys.bx, sys.len()).unwrap().nb, [1, 1, 9]);
-        assert_eq!(nl.pairs(), brute_count(&sys, 5.5));
+        assert_eq!(nl.pairs(), brute_pairs(&sys, 5.5).len());
         let shifts = nl.shift_table(&sys.bx);
         let mut seen = std::collections::HashSet::new();
         for i in 0..sys.len() {
