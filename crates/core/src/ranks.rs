@@ -209,6 +209,10 @@ pub fn current() -> &'static dyn Ranks {
     }
 }
 
+/// How the error of a rank whose own share succeeded, but another's did not, ends ([`meet`]):
+/// a caller that holds every rank's error (ranks that are threads) reports a failing rank's own.
+pub const FAILED_ELSEWHERE: &str = "failed (its messages say why)";
+
 /// The meeting after a rank's share of a sweep: every rank passes its own outcome. Returns `Ok`
 /// when every rank succeeded; otherwise this rank's own error, or, on a rank that succeeded, the
 /// error `other` makes of a line naming the ranks that failed (their messages say why).
@@ -219,7 +223,7 @@ pub fn meet<E>(ranks: &dyn Ranks, what: &str, mine: Result<(), E>, other: impl F
         return Ok(());
     }
     Err(other(format!(
-        "{what}: rank{} {} of {} failed (its messages say why)",
+        "{what}: rank{} {} of {} {FAILED_ELSEWHERE}",
         if failed.len() > 1 { "s" } else { "" },
         failed.iter().map(|r| r.to_string()).collect::<Vec<_>>().join(", "),
         ranks.size()

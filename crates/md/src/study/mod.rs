@@ -44,7 +44,7 @@ use report::finish;
 use runs::{bulk_system, one_run, structure};
 use sinterscale_core::config::Checker;
 use sinterscale_core::io::write_json;
-use sinterscale_core::ranks::{meet, Local, Ranks, Single};
+use sinterscale_core::ranks::{meet, Local, Ranks, Single, FAILED_ELSEWHERE};
 use sinterscale_core::InputError;
 use std::path::Path;
 
@@ -163,18 +163,20 @@ pub fn run_study_with(cfg: &StudyConfig, file: &Path, engine: &Engine, progress:
         let summary = run_study_spread(cfg, file, engine, &Single, progress)?;
         return Ok(summary.expect("one rank is the root"));
     }
-    let team = Local::team(width);
+    // the pools made before any rank starts: a rank that failed to start would leave the
+    // others waiting at their first meeting
+    let pools = (0..width)
+        .map(|_| rayon::ThreadPoolBuilder::new().num_threads(1).build())
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| MdError::Invalid(format!("starting the study's threads: {e}")))?;
     let (tx, rx) = std::sync::mpsc::channel::<String>();
     let results: Vec<Result<Option<StudySummary>, MdError>> = std::thread::scope(|s| {
-        let handles: Vec<_> = team
+        let handles: Vec<_> = Local::team(width)
             .into_iter()
-            .map(|rank| {
+            .zip(&pools)
+            .map(|(rank, pool)| {
                 let tx = tx.clone();
                 s.spawn(move || {
-                    let pool = rayon::ThreadPoolBuilder::new()
-                        .num_threads(1)
-                        .build()
-                        .map_err(|e| MdError::Invalid(format!("starting a study thread: {e}")))?;
                     pool.install(|| {
                         run_study_spread(cfg, file, engine, &rank, &mut |m: &str| {
                             let _ = tx.send(m.to_string());
@@ -198,7 +200,7 @@ pub fn run_study_with(cfg: &StudyConfig, file: &Path, engine: &Engine, progress:
             Ok(Some(s)) => summary = Some(s),
             Ok(None) => {}
             Err(e) => {
-                let meeting = e.to_string().contains("(its messages say why)");
+                let meeting = e.to_string().ends_with(FAILED_ELSEWHERE);
                 if first_err.as_ref().is_none_or(|(m, _)| *m && !meeting) {
                     first_err = Some((meeting, e));
                 }
