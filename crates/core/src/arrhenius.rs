@@ -62,6 +62,21 @@ pub struct ArrheniusFit {
     pub reduced_chi2: f64,
 }
 
+impl ArrheniusFit {
+    /// The Birge ratio √max(1, χ²/(n − 2)) of a weighted fit with at least one degree of freedom,
+    /// else 1. The standard errors above take the points' errors as given; when the points
+    /// scatter about the line more than those errors allow (MD block errors understate the
+    /// run-to-run scatter of a grain boundary's D, docs/diffusion.md), the errors scaled by this
+    /// factor are the ones to quote. An unweighted fit's errors already come from the scatter.
+    pub fn birge_ratio(&self) -> f64 {
+        if self.weighted && self.points > 2 {
+            self.reduced_chi2.max(1.0).sqrt()
+        } else {
+            1.0
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FitError {
     #[error("an Arrhenius fit needs at least 2 points at 2 different temperatures, got {0}")]
@@ -359,6 +374,42 @@ mod tests {
             assert!((0.58..0.76).contains(&frac1), "weighted={weighted}: {frac1}");
             assert!(within3 as f64 / trials as f64 > 0.96, "weighted={weighted}: {within3}");
         }
+    }
+
+    /// Errors that understate the scatter 3× (as one MD run's block errors understate the
+    /// seed-to-seed scatter of a boundary's D): the fit's own Q error then covers the truth in
+    /// about a quarter of the data sets, the Birge-scaled one in about 64 % (Student's t with the
+    /// fit's 6 degrees of freedom); with right errors the scale only widens (1σ coverage ≥ 68 %).
+    #[test]
+    fn the_birge_ratio_restores_the_coverage_of_understated_errors() {
+        let truth = Arrhenius::from_kj_mol(2.5e-5, 210.0);
+        let ts: Vec<f64> = (0..8).map(|i| 1500.0 + 30.0 * i as f64).collect();
+        let sigma = 0.30;
+        let noise: Normal<f64> = Normal::new(0.0, sigma).unwrap();
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(7);
+        for (stated, raw_range, scaled_range) in [(sigma / 3.0, 0.15..0.40, 0.56..0.74), (sigma, 0.60..0.76, 0.66..0.86)] {
+            let trials = 600;
+            let (mut raw, mut scaled) = (0, 0);
+            for _ in 0..trials {
+                let p: Vec<_> = ts
+                    .iter()
+                    .map(|&t| {
+                        let d = truth.eval(t) * noise.sample(&mut rng).exp();
+                        ArrheniusPoint { t_k: t, d_m2_s: d, d_err_m2_s: Some(stated * d) }
+                    })
+                    .collect();
+                let f = fit(&p).unwrap();
+                let z = ((f.law.q_j_mol - truth.q_j_mol) / f.q_se_j_mol).abs();
+                raw += (z < 1.0) as usize;
+                scaled += (z < f.birge_ratio()) as usize;
+            }
+            let (raw, scaled) = (raw as f64 / trials as f64, scaled as f64 / trials as f64);
+            assert!(raw_range.contains(&raw), "stated error {stated}: unscaled 1σ coverage {raw}");
+            assert!(scaled_range.contains(&scaled), "stated error {stated}: Birge-scaled 1σ coverage {scaled}");
+        }
+        // no degrees of freedom, or no stated errors: no scale
+        let two = [ArrheniusPoint { t_k: 1500.0, d_m2_s: 1e-12, d_err_m2_s: Some(1e-15) }, ArrheniusPoint { t_k: 1600.0, d_m2_s: 1e-11, d_err_m2_s: Some(1e-14) }];
+        assert_eq!(fit(&two).unwrap().birge_ratio(), 1.0);
     }
 
     /// Issue 13: a point at D = 1e-320 gave D0 = inf with exit 0. Subnormal, zero, negative,
