@@ -11,7 +11,7 @@
 
 use crate::gb::dz_periodic;
 use crate::msd::{
-    delta_d_all_atoms, diffusion, diffusion_auto, diffusion_fixed, msd, Drift, Estimate, Frames, MsdError, MsdSpec, Regime, Region,
+    delta_d_all_atoms, diffusion, diffusion_auto, diffusion_fixed, msd, Criterion, Drift, Estimate, Frames, MsdError, MsdSpec, Regime, Region,
     WindowChoice,
 };
 use serde::Serialize;
@@ -28,8 +28,8 @@ pub enum GrainsBy {
 /// Which lags the slope is fitted over.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Window {
-    /// The diffusive window by the local-slope criterion with this tolerance.
-    Auto { tolerance: f64 },
+    /// The diffusive window by this criterion and tolerance.
+    Auto { criterion: Criterion, tolerance: f64 },
     /// Given lags, ps.
     Fixed(f64, f64),
 }
@@ -155,8 +155,8 @@ pub fn analyse_boundary(
     let slab = Region::Slab { centers_z: spec.planes_z_a.clone(), half_width: 0.5 * spec.slab_width_a, box_z: lz };
     let base = MsdSpec { atoms: None, region: slab, components: [true, true, false], drift: drift.clone(), origin_stride: stride, max_lag };
     let all = match spec.window {
-        Window::Auto { tolerance } => diffusion_auto(fr, &base, tolerance, spec.blocks)?,
-        Window::Fixed(t0, t1) => diffusion_fixed(fr, &base, (t0, t1), 0.1, spec.blocks)?,
+        Window::Auto { criterion, tolerance } => diffusion_auto(fr, &base, criterion, tolerance, spec.blocks)?,
+        Window::Fixed(t0, t1) => diffusion_fixed(fr, &base, (t0, t1), Criterion::LogSlope, 0.1, spec.blocks)?,
     };
     let w = all.choice.window_ps;
     let mut series = vec![BoundarySeries {
@@ -284,7 +284,7 @@ mod tests {
             slab_width_a: 2.0,
             interior_distance_a: 4.0,
             grains,
-            window: Window::Auto { tolerance: 0.1 },
+            window: Window::Auto { criterion: Criterion::LogSlope, tolerance: 0.1 },
             max_lag_ps: 30.0,
             origin_every_ps: 1.0,
             blocks: 8,

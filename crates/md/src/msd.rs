@@ -28,6 +28,15 @@
 //! 2dDt/(P + 2dDt), so with tolerance 0.1 the window starts at t = 9 P/(2 d D). When no such
 //! window spans a factor 2 of lags, the run has not reached the diffusive regime: the estimate
 //! over the last factor 2 of lags is returned flagged [`Regime::NotReached`] (an upper bound).
+//! That criterion ([`Criterion::LogSlope`]) counts the plateau against the window, so for a
+//! boundary slab whose plateau is ~1 Å² it asks for an MSD near 10 Å² before it accepts a line
+//! that is already straight. [`Criterion::LinearGrowth`] asks directly that the MSD grow
+//! linearly: the local slope dMSD/dt (a least-squares slope over the same √2 neighbourhoods)
+//! stays within `tolerance` of the window's slope at every lag of the window, and the window
+//! spans a factor 4 of lags (over a factor 2 a line with a free intercept fits t^0.75 to ±9 %;
+//! over 4, to ±18 %, so at tolerance 0.1 a power law t^α passes only for α above about 0.86).
+//! Caged motion whose cage relaxes with time τ and amplitude σ² enters the window only after the
+//! cage's share of the slope, (σ²/Dτ) e^(−t/τ), is below the tolerance (tests).
 //! [`diffusion_auto`] also reports D over the two geometric halves of the window
 //! (`window_scan`), which shows how the result moves with the window.
 //!
@@ -385,13 +394,39 @@ pub fn diffusion(fr: &Frames, spec: &MsdSpec, window_ps: (f64, f64), blocks: usi
     })
 }
 
+/// How the diffusive window is recognised on an MSD curve (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Criterion {
+    /// The local d ln MSD / d ln t within the tolerance of 1 over a factor 2 of lags. The
+    /// plateau counts against it: for MSD = P + 2dDt the window starts near MSD = 10 P.
+    #[default]
+    LogSlope,
+    /// Linear growth: the local slope dMSD/dt within the tolerance (relative) of the window's
+    /// slope at every lag of the window, over a factor 4 of lags. Blind to a constant plateau;
+    /// a power law t^α fails it for α below about 0.86 at tolerance 0.1.
+    LinearGrowth,
+}
+
+impl Criterion {
+    /// The factor in lag the window must span: a line with a free intercept fits a factor 2 of
+    /// a t^0.75 curve to within ±9 % of its slope, a factor 4 only to ±18 %.
+    pub fn min_span(self) -> f64 {
+        match self {
+            Criterion::LogSlope => 2.0,
+            Criterion::LinearGrowth => 4.0,
+        }
+    }
+}
+
 /// Whether the MSD reached its diffusive (linear) regime within the lags analysed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Regime {
-    /// The local log slope stays within the tolerance of 1 over the window.
+    /// The window meets the criterion ([`Criterion`]).
     Diffusive,
-    /// No window of a factor 2 in lag meets the criterion: the estimate is an upper bound.
+    /// No window of the criterion's span meets it: the estimate over the last factor 2 of lags
+    /// is an upper bound.
     NotReached,
 }
 
@@ -400,10 +435,14 @@ pub enum Regime {
 pub struct WindowChoice {
     pub window_ps: (f64, f64),
     pub regime: Regime,
-    /// |d ln MSD / d ln t − 1| allowed over the window.
+    pub criterion: Criterion,
+    /// |d ln MSD / d ln t − 1| (log slope) or |local slope / window slope − 1| (linear growth)
+    /// allowed over the window.
     pub tolerance: f64,
-    /// Smallest and largest local log slope over the window.
+    /// Smallest and largest local log slope over the window (whatever the criterion).
     pub slope_range: (f64, f64),
+    /// Smallest and largest local dMSD/dt over the window, relative to the window's slope.
+    pub growth_range: (f64, f64),
     /// MSD increase over the window, Å² (compare with one atomic jump, ~6 Å²).
     pub increment_a2: f64,
 }
@@ -436,24 +475,70 @@ pub fn local_log_slope(c: &MsdCurve) -> Vec<f64> {
         .collect()
 }
 
+/// Local slope dMSD/dt (Å²/ps) at every lag, over the same neighbourhoods as
+/// [`local_log_slope`] (NaN where fewer than 3 lags, or a non-finite MSD).
+pub fn local_linear_slope(c: &MsdCurve) -> Vec<f64> {
+    let f = std::f64::consts::SQRT_2;
+    let n = c.lag_ps.len();
+    (0..n)
+        .map(|k| {
+            let t = c.lag_ps[k];
+            let js: Vec<usize> = (0..n).filter(|&j| c.lag_ps[j] >= t / f - 1e-12 && c.lag_ps[j] <= t * f + 1e-12).collect();
+            if js.len() < 3 || js.iter().any(|&j| !c.msd_a2[j].is_finite()) {
+                return f64::NAN;
+            }
+            let x: Vec<f64> = js.iter().map(|&j| c.lag_ps[j]).collect();
+            let y: Vec<f64> = js.iter().map(|&j| c.msd_a2[j]).collect();
+            fit_line(&x, &y).0
+        })
+        .collect()
+}
+
+/// The slope of the MSD over lags `k0..=k1` and the range of the local slopes there relative to
+/// it ((NaN, NaN) when the window slope is not positive).
+fn growth_over(c: &MsdCurve, local: &[f64], k0: usize, k1: usize) -> (f64, (f64, f64)) {
+    let w = if k1 > k0 { fit_line(&c.lag_ps[k0..=k1], &c.msd_a2[k0..=k1]).0 } else { local[k1] };
+    if !(w > 0.0) {
+        return (w, (f64::NAN, f64::NAN));
+    }
+    let r = local[k0..=k1].iter().filter(|v| v.is_finite()).map(|v| v / w);
+    let lo = r.clone().fold(f64::INFINITY, f64::min);
+    let hi = r.fold(f64::NEG_INFINITY, f64::max);
+    (w, (lo, hi))
+}
+
+fn within(range: (f64, f64), tolerance: f64) -> bool {
+    (range.0 - 1.0).abs() <= tolerance && (range.1 - 1.0).abs() <= tolerance
+}
+
 /// The diffusive window of `c` (module docs): from the earliest lag whose local log slope, and
 /// that of every longer lag up to the curve's end, is within `tolerance` of 1, to the curve's
 /// end; it must span at least a factor `min_span` in lag. Lags at the end whose slope is not
 /// computable (the √2 neighbourhood runs past the curve) are not part of the window.
-pub fn diffusive_window(c: &MsdCurve, tolerance: f64, min_span: f64) -> Result<WindowChoice, MsdError> {
-    let ok = tolerance > 0.0 && tolerance < 1.0 && min_span > 1.0;
-    if !ok {
-        return Err(MsdError::Invalid(format!("window criterion: tolerance {tolerance} must be in (0, 1), span {min_span} above 1")));
+pub fn diffusive_window(c: &MsdCurve, criterion: Criterion, tolerance: f64) -> Result<WindowChoice, MsdError> {
+    let min_span = criterion.min_span();
+    if !(tolerance > 0.0 && tolerance < 1.0) {
+        return Err(MsdError::Invalid(format!("window criterion: tolerance {tolerance} must be in (0, 1)")));
     }
     let slope = local_log_slope(c);
+    let growth = local_linear_slope(c);
     let last = match (0..slope.len()).rev().find(|&k| slope[k].is_finite()) {
         Some(k) => k,
         None => return Err(MsdError::Invalid(format!("the MSD has {} lags: too few for a local slope", c.lag_ps.len()))),
     };
     let t_end = c.lag_ps[last];
+    // Scanning back from the end, the window grows while every lag in it meets the criterion.
+    // (Linear growth compares the local slopes with the window's, which is a noisy slope over
+    // the last few lags until the window spans a factor 2: narrower windows are not judged.)
     let mut start = None;
     for k in (0..=last).rev() {
-        if slope[k].is_finite() && (slope[k] - 1.0).abs() <= tolerance {
+        let ok = match criterion {
+            Criterion::LogSlope => slope[k].is_finite() && (slope[k] - 1.0).abs() <= tolerance,
+            Criterion::LinearGrowth => {
+                growth[k].is_finite() && (c.lag_ps[k] * 2.0 > t_end || within(growth_over(c, &growth, k, last).1, tolerance))
+            }
+        };
+        if ok {
             start = Some(k);
         } else {
             break;
@@ -463,8 +548,8 @@ pub fn diffusive_window(c: &MsdCurve, tolerance: f64, min_span: f64) -> Result<W
     let (k0, regime) = match start {
         Some(k) if span_ok(k) => (k, Regime::Diffusive),
         _ => {
-            // The last factor `min_span` of lags, flagged.
-            let k = (0..=last).find(|&k| c.lag_ps[k] * min_span >= t_end * (1.0 - 1e-9)).unwrap_or(0);
+            // The last factor 2 of lags, flagged.
+            let k = (0..=last).find(|&k| c.lag_ps[k] * 2.0 >= t_end * (1.0 - 1e-9)).unwrap_or(0);
             (k, Regime::NotReached)
         }
     };
@@ -474,22 +559,33 @@ pub fn diffusive_window(c: &MsdCurve, tolerance: f64, min_span: f64) -> Result<W
     Ok(WindowChoice {
         window_ps: (c.lag_ps[k0], t_end),
         regime,
+        criterion,
         tolerance,
         slope_range: (lo, hi),
+        growth_range: growth_over(c, &growth, k0, last).1,
         increment_a2: c.msd_a2[last] - c.msd_a2[k0],
     })
 }
 
-/// The local-slope assessment of a given window: its regime by the same criterion as
-/// [`diffusive_window`] (every computable local slope in the window within `tolerance` of 1).
-pub fn assess_window(c: &MsdCurve, window_ps: (f64, f64), tolerance: f64) -> WindowChoice {
+/// The assessment of a given window by the criterion of [`diffusive_window`] (every computable
+/// local slope in the window within `tolerance`; the span is not required of a given window).
+pub fn assess_window(c: &MsdCurve, window_ps: (f64, f64), criterion: Criterion, tolerance: f64) -> WindowChoice {
     let slope = local_log_slope(c);
+    let growth = local_linear_slope(c);
     let idx: Vec<usize> =
         (0..c.lag_ps.len()).filter(|&k| c.lag_ps[k] >= window_ps.0 - 1e-12 && c.lag_ps[k] <= window_ps.1 + 1e-12).collect();
     let over: Vec<f64> = idx.iter().map(|&k| slope[k]).filter(|v| v.is_finite()).collect();
     let lo = over.iter().cloned().fold(f64::INFINITY, f64::min);
     let hi = over.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-    let ok = !over.is_empty() && (lo - 1.0).abs() <= tolerance && (hi - 1.0).abs() <= tolerance;
+    let growth_range = match (idx.first(), idx.last()) {
+        (Some(&a), Some(&b)) => growth_over(c, &growth, a, b).1,
+        _ => (f64::NAN, f64::NAN),
+    };
+    let ok = !over.is_empty()
+        && match criterion {
+            Criterion::LogSlope => within((lo, hi), tolerance),
+            Criterion::LinearGrowth => within(growth_range, tolerance),
+        };
     let inc = match (idx.first(), idx.last()) {
         (Some(&a), Some(&b)) => c.msd_a2[b] - c.msd_a2[a],
         _ => 0.0,
@@ -497,8 +593,10 @@ pub fn assess_window(c: &MsdCurve, window_ps: (f64, f64), tolerance: f64) -> Win
     WindowChoice {
         window_ps,
         regime: if ok { Regime::Diffusive } else { Regime::NotReached },
+        criterion,
         tolerance,
         slope_range: if over.is_empty() { (0.0, 0.0) } else { (lo, hi) },
+        growth_range,
         increment_a2: inc,
     }
 }
@@ -509,11 +607,12 @@ pub fn diffusion_fixed(
     fr: &Frames,
     spec: &MsdSpec,
     window_ps: (f64, f64),
+    criterion: Criterion,
     tolerance: f64,
     blocks: usize,
 ) -> Result<AutoDiffusion, MsdError> {
     let result = diffusion(fr, spec, window_ps, blocks)?;
-    let choice = assess_window(&result.curve, window_ps, tolerance);
+    let choice = assess_window(&result.curve, window_ps, criterion, tolerance);
     let window_scan = halves(fr, spec, window_ps, blocks);
     Ok(AutoDiffusion { result, choice, window_scan })
 }
@@ -533,9 +632,15 @@ pub struct AutoDiffusion {
     pub window_scan: Vec<((f64, f64), Estimate)>,
 }
 
-pub fn diffusion_auto(fr: &Frames, spec: &MsdSpec, tolerance: f64, blocks: usize) -> Result<AutoDiffusion, MsdError> {
+pub fn diffusion_auto(
+    fr: &Frames,
+    spec: &MsdSpec,
+    criterion: Criterion,
+    tolerance: f64,
+    blocks: usize,
+) -> Result<AutoDiffusion, MsdError> {
     let curve = msd(fr, spec)?;
-    let choice = diffusive_window(&curve, tolerance, 2.0)?;
+    let choice = diffusive_window(&curve, criterion, tolerance)?;
     let result = diffusion(fr, spec, choice.window_ps, blocks)?;
     let window_scan = halves(fr, spec, choice.window_ps, blocks);
     Ok(AutoDiffusion { result, choice, window_scan })
@@ -714,7 +819,7 @@ mod tests {
         let pos = walk(400, 2400, 0.5, d, vib, 11);
         let fr = Frames { n_atoms: 400, positions: &pos, dt_ps: 0.5 };
         let s = MsdSpec { max_lag: 300, origin_stride: 4, ..spec([true, true, false]) };
-        let a = diffusion_auto(&fr, &s, 0.1, 4).unwrap();
+        let a = diffusion_auto(&fr, &s, Criterion::LogSlope, 0.1, 4).unwrap();
         assert_eq!(a.choice.regime, Regime::Diffusive);
         // P = 2 · 2 vib² in-plane; 2dD = 4D.
         let t_expected = 9.0 * (4.0 * vib * vib) / (4.0 * d);
@@ -752,10 +857,83 @@ mod tests {
         let fr = Frames { n_atoms: n, positions: &pos, dt_ps: dt };
         let s = MsdSpec { max_lag: 200, ..spec([true, true, false]) };
         let c = msd(&fr, &s).unwrap();
-        let w = diffusive_window(&c, 0.1, 2.0).unwrap();
+        let w = diffusive_window(&c, Criterion::LogSlope, 0.1).unwrap();
         assert_eq!(w.regime, Regime::NotReached, "{w:?}");
         assert!(w.slope_range.1 < 0.5, "{w:?}");
         assert!(w.increment_a2.abs() < 0.05, "{w:?}");
+        let w = diffusive_window(&c, Criterion::LinearGrowth, 0.1).unwrap();
+        assert_eq!(w.regime, Regime::NotReached, "{w:?}");
+    }
+
+    /// A plateau too high for the log slope (P + 2dDt reaches slope 0.9 only at 9P/(2dD) =
+    /// 108 ps, beyond half the longest lag) is no obstacle to the linear-growth criterion: the
+    /// MSD grows linearly from the first lags, so the window spans nearly all of them and its D
+    /// is the walk's.
+    #[test]
+    fn linear_growth_sees_through_a_high_plateau() {
+        let (d, vib) = (0.03, 0.6);
+        let pos = walk(400, 2400, 0.5, d, vib, 15);
+        let fr = Frames { n_atoms: 400, positions: &pos, dt_ps: 0.5 };
+        let s = MsdSpec { max_lag: 300, origin_stride: 4, ..spec([true, true, false]) };
+        let log = diffusion_auto(&fr, &s, Criterion::LogSlope, 0.1, 4).unwrap();
+        assert_eq!(log.choice.regime, Regime::NotReached, "{:?}", log.choice);
+        let lin = diffusion_auto(&fr, &s, Criterion::LinearGrowth, 0.1, 4).unwrap();
+        assert_eq!(lin.choice.regime, Regime::Diffusive, "{:?}", lin.choice);
+        assert!(lin.choice.window_ps.0 <= 10.0 && (lin.choice.window_ps.1 - 150.0).abs() < 1e-9, "{:?}", lin.choice);
+        let e = lin.result.d_inst_a2_ps;
+        assert!((e.value - d).abs() < 3.0 * e.std_error && e.std_error < 0.1 * d, "{e:?}");
+        // the plateau is the intercept: 2 components × 2 vib²
+        assert!((lin.result.plateau_a2 - 4.0 * vib * vib).abs() < 0.1, "{}", lin.result.plateau_a2);
+    }
+
+    /// Atoms caged (a harmonic well with a 5 ps relaxation, 0.5 Å wide) about a centre that
+    /// itself walks with D: MSD = 2σ²(1 − e^(−t/τ)) + 2Dt per component. The cage's share of the
+    /// local slope, (σ²/Dτ) e^(−t/τ), falls under 10 % at t = τ ln(10σ²/Dτ) = 23 ps: the window
+    /// must start there, not in the cage, and give the centre's D.
+    #[test]
+    fn linear_growth_starts_past_the_cage() {
+        let (n, frames, dt, tau, sigma, d) = (300usize, 4000usize, 0.5f64, 5.0f64, 0.5f64, 0.005f64);
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(16);
+        let a = (-dt / tau).exp();
+        let kick = Normal::new(0.0, sigma * (1.0 - a * a).sqrt()).unwrap();
+        let step = Normal::new(0.0, (2.0 * d * dt).sqrt()).unwrap();
+        let (mut u, mut c) = (vec![[0.0f64; 3]; n], vec![[0.0f64; 3]; n]);
+        let mut pos = Vec::with_capacity(n * frames);
+        for _ in 0..frames {
+            for (ui, ci) in u.iter_mut().zip(c.iter_mut()) {
+                for k in 0..3 {
+                    ui[k] = a * ui[k] + kick.sample(&mut rng);
+                    ci[k] += step.sample(&mut rng);
+                }
+                pos.push([ci[0] + ui[0], ci[1] + ui[1], ci[2] + ui[2]]);
+            }
+        }
+        let fr = Frames { n_atoms: n, positions: &pos, dt_ps: dt };
+        let s = MsdSpec { max_lag: 400, origin_stride: 4, ..spec([true, true, false]) };
+        let lin = diffusion_auto(&fr, &s, Criterion::LinearGrowth, 0.1, 4).unwrap();
+        assert_eq!(lin.choice.regime, Regime::Diffusive, "{:?}", lin.choice);
+        let t_cage = tau * (10.0 * sigma * sigma / (d * tau)).ln();
+        assert!((0.6 * t_cage..1.8 * t_cage).contains(&lin.choice.window_ps.0), "window {:?}, cage ends near {t_cage} ps", lin.choice);
+        let e = lin.result.d_inst_a2_ps;
+        assert!((e.value - d).abs() < 3.0 * e.std_error + 0.05 * d, "{e:?}");
+    }
+
+    /// MSD ∝ t^α, no plateau: sub-diffusion with α = 0.75 fails the linear-growth criterion over
+    /// any factor 4 of lags; α = 0.95 passes it (the local slope changes by 4^−0.05, 7 %).
+    #[test]
+    fn linear_growth_refuses_a_sub_diffusive_power_law() {
+        let curve = |alpha: f64| {
+            let lag_ps: Vec<f64> = (1..=1000).map(|k| 0.1 * k as f64).collect();
+            MsdCurve { msd_a2: lag_ps.iter().map(|t| t.powf(alpha)).collect(), samples: vec![100; 1000], lag_ps, dimensionality: 2 }
+        };
+        let w = diffusive_window(&curve(0.75), Criterion::LinearGrowth, 0.1).unwrap();
+        assert_eq!(w.regime, Regime::NotReached, "{w:?}");
+        let w = diffusive_window(&curve(0.95), Criterion::LinearGrowth, 0.1).unwrap();
+        assert_eq!(w.regime, Regime::Diffusive, "{w:?}");
+        assert!(w.window_ps.0 * 4.0 <= w.window_ps.1 && within(w.growth_range, 0.1), "{w:?}");
+        // the log slope agrees on both
+        assert_eq!(diffusive_window(&curve(0.75), Criterion::LogSlope, 0.1).unwrap().regime, Regime::NotReached);
+        assert_eq!(diffusive_window(&curve(0.95), Criterion::LogSlope, 0.1).unwrap().regime, Regime::Diffusive);
     }
 
     /// M of N atoms diffuse with D in-plane (a slab), the rest only vibrate: the diffusing layer

@@ -9,7 +9,7 @@ use sinterscale_core::units::a2_ps_to_m2_s;
 use sinterscale_md::boundary_diffusion::{analyse_boundary, BoundarySpec, GrainsBy, Window};
 use sinterscale_md::dump::read_dumps;
 use sinterscale_md::gb::planes_from_grains;
-use sinterscale_md::msd::{local_log_slope, Frames, Regime};
+use sinterscale_md::msd::{local_log_slope, Criterion, Frames, Regime};
 use std::path::PathBuf;
 
 /// Grain-boundary diffusion from LAMMPS text dumps: D_gb, δ·D_gb and the diffusive window.
@@ -22,7 +22,8 @@ use std::path::PathBuf;
 /// time origin count, in-plane (d = 2), each referred to the drift of its grain (grains by the
 /// planes, or by types with --grain-b-types), measured from the atoms farther than
 /// --interior-distance-a from the planes. D comes from the lags where the MSD is linear
-/// (local slope of log MSD within --tolerance of 1), with block standard errors and a 95 %
+/// (--criterion: local slope of log MSD within --tolerance of 1, or a constant slope of the MSD
+/// within --tolerance), with block standard errors and a 95 %
 /// interval; δ·D also from all atoms over the boundary area. Series per `element` when the dump
 /// has the column, else per --species.
 ///
@@ -57,9 +58,14 @@ pub struct Args {
     /// Lag window: `auto` (the diffusive regime) or `T0,T1` in ps.
     #[arg(long, default_value = "auto")]
     pub window: String,
-    /// Allowed |d ln MSD/d ln t − 1| for the automatic window.
+    /// Allowed |d ln MSD/d ln t − 1| (log-slope) or |local dMSD/dt ÷ window slope − 1|
+    /// (linear-growth) over the automatic window.
     #[arg(long, default_value_t = 0.1)]
     pub tolerance: f64,
+    /// The automatic window's criterion: `log-slope` (the plateau counts against it; a factor 2
+    /// of lags) or `linear-growth` (a constant slope of the MSD over a factor 4 of lags).
+    #[arg(long, default_value = "log-slope", value_parser = ["log-slope", "linear-growth"])]
+    pub criterion: String,
     /// Longest lag, ps (default: the run length over 1.5 blocks, so every block holds it).
     #[arg(long)]
     pub max_lag_ps: Option<f64>,
@@ -99,7 +105,8 @@ pub fn run(a: Args, ctx: &Ctx) -> Result<()> {
         bail!("--blocks {}: at least 2 blocks are needed for a standard error", a.blocks);
     }
     let window = if a.window == "auto" {
-        Window::Auto { tolerance: a.tolerance }
+        let criterion = if a.criterion == "linear-growth" { Criterion::LinearGrowth } else { Criterion::LogSlope };
+        Window::Auto { criterion, tolerance: a.tolerance }
     } else {
         let v: Vec<f64> = a.window.split(',').filter_map(|x| x.trim().parse().ok()).collect();
         match v.as_slice() {
@@ -214,7 +221,10 @@ pub fn run(a: Args, ctx: &Ctx) -> Result<()> {
         "planes_from": planes_from,
         "window_ps": [r.choice.window_ps.0, r.choice.window_ps.1],
         "regime": regime,
+        "criterion": r.choice.criterion,
+        "tolerance": r.choice.tolerance,
         "local_slope_range": [r.choice.slope_range.0, r.choice.slope_range.1],
+        "growth_range": [r.choice.growth_range.0, r.choice.growth_range.1],
         "msd_increment_over_window_a2": r.choice.increment_a2,
         "blocks": a.blocks,
         "series": series,
@@ -226,8 +236,19 @@ pub fn run(a: Args, ctx: &Ctx) -> Result<()> {
     });
     let planes_text: Vec<String> = planes.iter().map(|z| format!("{z:.2}")).collect();
     let mut text = format!(
-        "{} atoms, {} frames every {dt_ps} ps ({run_ps:.1} ps); planes z = {} Å ({planes_from}); {} atoms in the slab at the first origin\nwindow [{:.2}, {:.2}] ps: {regime} (local slope {:.2}–{:.2}, MSD increment {:.2} Å²)\n",
-        r.atoms, r.frames, planes_text.join(", "), r.slab_atoms_first_origin, r.choice.window_ps.0, r.choice.window_ps.1, r.choice.slope_range.0, r.choice.slope_range.1, r.choice.increment_a2
+        "{} atoms, {} frames every {dt_ps} ps ({run_ps:.1} ps); planes z = {} Å ({planes_from}); {} atoms in the slab at the first origin\nwindow [{:.2}, {:.2}] ps: {regime} by {} (local log slope {:.2}–{:.2}, local dMSD/dt {:.2}–{:.2} × the window's, MSD increment {:.2} Å²)\n",
+        r.atoms,
+        r.frames,
+        planes_text.join(", "),
+        r.slab_atoms_first_origin,
+        r.choice.window_ps.0,
+        r.choice.window_ps.1,
+        a.criterion,
+        r.choice.slope_range.0,
+        r.choice.slope_range.1,
+        r.choice.growth_range.0,
+        r.choice.growth_range.1,
+        r.choice.increment_a2
     );
     for s in &r.series {
         text.push_str(&format!(

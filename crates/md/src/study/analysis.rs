@@ -2,7 +2,7 @@
 //! region (the boundary slab with d = 2 and the chosen drift removal, the grain interiors,
 //! the bulk block), D_inst and D_avg with block standard errors, and the run's MSD CSV.
 
-use super::config::{max_lag_ps, DriftMode, StudyConfig};
+use super::config::{max_lag_ps, DriftMode, StudyConfig, WindowReference};
 use super::results::{Est, GbInfo, RunResult, Series, WindowInfo};
 use super::{tag, Kind};
 use crate::gb::{dz_periodic, locate_boundaries, B2_SPECIES};
@@ -45,8 +45,8 @@ pub(super) fn analyse(
     // boundary slab or of the bulk block); every series of the run uses the same one.
     let pick = |spec: &MsdSpec| -> Result<AutoDiffusion, crate::msd::MsdError> {
         match a.window_ps {
-            Some(w) => diffusion_fixed(&fr, spec, (w[0], w[1]), a.slope_tolerance, a.blocks),
-            None => diffusion_auto(&fr, spec, a.slope_tolerance, a.blocks),
+            Some(w) => diffusion_fixed(&fr, spec, (w[0], w[1]), a.window_criterion, a.slope_tolerance, a.blocks),
+            None => diffusion_auto(&fr, spec, a.window_criterion, a.slope_tolerance, a.blocks),
         }
     };
     let stride = ((a.origin_every_ps / cfg.md.sample_every_ps).round() as usize).max(1);
@@ -73,7 +73,9 @@ pub(super) fn analyse(
         mode: if a.window_ps.is_some() { "fixed" } else { "auto" }.into(),
         reference: label.into(),
         regime: x.choice.regime,
+        criterion: x.choice.criterion,
         local_slope_range: [x.choice.slope_range.0, x.choice.slope_range.1],
+        growth_range: Some([x.choice.growth_range.0, x.choice.growth_range.1]).filter(|g| g.iter().all(|v| v.is_finite())),
         msd_increment_a2: x.choice.increment_a2,
         window_scan: x.window_scan.iter().map(|(w, e)| ([w.0, w.1], est(*e))).collect(),
     };
@@ -134,20 +136,45 @@ pub(super) fn analyse(
                 origin_stride: stride,
                 max_lag,
             };
-            let reference = pick(&slab).map_err(err)?;
-            w = [reference.choice.window_ps.0, reference.choice.window_ps.1];
-            window_info = Some(info("gb all", &reference));
             // δ·D_gb from all atoms over both boundaries' area (no slab width).
             let every = MsdSpec { region: Region::All, ..slab.clone() };
             let area = 2.0 * sys.bx.len[0] * sys.bx.len[1];
             // the volume per atom of the (NVT) box
             let omega = sys.bx.len[0] * sys.bx.len[1] * sys.bx.len[2] / n as f64;
+            let (reference, label) = match a.window_reference {
+                WindowReference::Slab => (pick(&slab).map_err(err)?, "gb all"),
+                WindowReference::AllAtoms => (pick(&every).map_err(err)?, "all atoms"),
+            };
+            w = [reference.choice.window_ps.0, reference.choice.window_ps.1];
+            window_info = Some(info(label, &reference));
             let dd = delta_d_all_atoms(&fr, &every, area, omega, (w[0], w[1]), a.blocks).map_err(err)?;
             delta_d_all = Some(Est { value: dd.value * 1e-18, std_error: dd.std_error * 1e-18 });
+            if a.window_reference == WindowReference::AllAtoms {
+                // D_gb = δ·D_gb / δ: the product the DEM's D_eff takes, with the card's δ.
+                let r = &reference.result;
+                let k = omega * n as f64 / area / (a.slab_width_nm * 10.0);
+                let scale = |e: crate::msd::Estimate| crate::msd::Estimate { value: k * e.value, std_error: k * e.std_error };
+                let d = est(scale(r.d_inst_a2_ps));
+                let s = Series {
+                    species: "all".into(),
+                    region: "gb_delta".into(),
+                    dimensionality: 2,
+                    d_inst_m2_s: d,
+                    d_avg_m2_s: est(scale(r.d_avg_a2_ps)),
+                    plateau_a2: r.plateau_a2,
+                    delta_d_m3_s: Some(d.value * a.slab_width_nm * 1e-9),
+                    d_vacancy_corrected_m2_s: None,
+                    ci95_m2_s: ci(scale(r.d_inst_a2_ps)),
+                };
+                push("all_atoms_all", s, &r.curve);
+            }
             for (sp, mask) in &masks {
                 let spec = MsdSpec { atoms: mask.clone(), ..slab.clone() };
-                let r =
-                    if mask.is_none() { reference.result.clone() } else { diffusion(&fr, &spec, (w[0], w[1]), a.blocks).map_err(err)? };
+                let r = if mask.is_none() && a.window_reference == WindowReference::Slab {
+                    reference.result.clone()
+                } else {
+                    diffusion(&fr, &spec, (w[0], w[1]), a.blocks).map_err(err)?
+                };
                 let d = est(r.d_inst_a2_ps);
                 let s = Series {
                     species: sp.clone(),

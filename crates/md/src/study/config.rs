@@ -127,7 +127,22 @@ pub struct AnalysisConfig {
     /// every block holds it with origins to spare.
     #[serde(default)]
     pub max_lag_ps: Option<f64>,
-    /// Allowed |d ln MSD/d ln t − 1| over the automatic window.
+    /// How the automatic window is recognised (and a fixed one assessed): `log_slope` (the
+    /// default: d ln MSD/d ln t within `slope_tolerance` of 1 over a factor 2 of lags, which
+    /// counts the vibrational plateau against it) or `linear_growth` (the local dMSD/dt within
+    /// `slope_tolerance` of the window's slope over a factor 4 of lags; [`crate::msd::Criterion`]).
+    #[serde(default)]
+    pub window_criterion: crate::msd::Criterion,
+    /// The series the automatic window is chosen on: `slab` (the default: the boundary slab's
+    /// atoms at each origin) or `all_atoms` (the in-plane MSD of all atoms, whose sum over the
+    /// boundary area is δ·D_gb; it needs `linear_growth`, the interiors' plateau keeping its log
+    /// slope below 1). With `all_atoms` each boundary run also reports D_gb = δ·D_gb(all atoms)/δ
+    /// with δ = `slab_width_nm` (region `gb_delta`), and that series is the one the card and the
+    /// chain's DEM take: atoms leave a thin slab as the boundary moves, so the slab's D keeps
+    /// falling with the lag while the all-atom sum grows linearly (docs/diffusion.md).
+    #[serde(default)]
+    pub window_reference: WindowReference,
+    /// The criterion's tolerance: |d ln MSD/d ln t − 1| or |local slope ÷ window slope − 1|.
     #[serde(default = "d_slope_tol")]
     pub slope_tolerance: f64,
     #[serde(default = "d_blocks")]
@@ -147,6 +162,24 @@ pub struct AnalysisConfig {
 
 fn d_slope_tol() -> f64 {
     0.1
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WindowReference {
+    #[default]
+    Slab,
+    AllAtoms,
+}
+
+impl AnalysisConfig {
+    /// The boundary series (species `all`) whose fit the card and the DEM take.
+    pub fn dem_region(&self) -> &'static str {
+        match self.window_reference {
+            WindowReference::Slab => "gb",
+            WindowReference::AllAtoms => "gb_delta",
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -345,6 +378,14 @@ pub(super) fn check(cfg: &StudyConfig, file: &Path) -> Result<(), MdError> {
     }
     if cfg.analysis.blocks < 2 {
         return Err(c.invalid("analysis.blocks", "block averaging needs at least 2 blocks").into());
+    }
+    if cfg.analysis.window_reference == WindowReference::AllAtoms && cfg.analysis.window_criterion != crate::msd::Criterion::LinearGrowth {
+        return Err(c
+            .invalid(
+                "analysis.window_reference",
+                "\"all_atoms\" needs analysis.window_criterion = \"linear_growth\" (the interiors' plateau keeps the all-atom MSD's log slope below 1)",
+            )
+            .into());
     }
     let block = m.production_ps / cfg.analysis.blocks as f64;
     if let Some(w) = cfg.analysis.window_ps {

@@ -182,6 +182,9 @@ pub(super) fn write_run(
             if let Some(l) = a.max_lag_ps {
                 cmd.push_str(&format!(" --max-lag-ps {l}"));
             }
+            if a.window_criterion == crate::msd::Criterion::LinearGrowth {
+                cmd.push_str(" --criterion linear-growth");
+            }
             cmd.push_str(" --json > msd.json");
             let script = format!(
                 "#!/bin/sh\n# The study's analysis of this run's LAMMPS dump (grain B = types {}; the boundary planes are\n\

@@ -19,7 +19,14 @@ pub struct FitRow {
     pub d0_m2_s: f64,
     pub d0_se_m2_s: f64,
     pub q_kj_mol: f64,
+    /// Q's standard error, scaled by the fit's Birge ratio √max(1, χ²_red) (the D0 error too):
+    /// the block errors of one run understate the run-to-run scatter of a boundary's D, and
+    /// points that scatter about the line more than their errors say widen the fit's errors.
     pub q_se_kj_mol: f64,
+    /// Q's standard error from the block errors alone (before the scale).
+    pub q_se_block_kj_mol: f64,
+    /// χ² / (points − 2) of the weighted fit (0 without degrees of freedom).
+    pub reduced_chi2: f64,
     pub points: usize,
     /// Distinct temperatures in the fit (a two-point fit has no degrees of freedom).
     pub temperatures: usize,
@@ -155,8 +162,13 @@ pub(super) fn finish(
                     ArrheniusPoint { t_k: t, d_m2_s: s.d_inst_m2_s.value, d_err_m2_s: (e.is_finite() && e > 0.0).then_some(e) }
                 })
                 .collect();
-            if sp == "all" && (reg == "gb" || reg == "bulk") {
-                let label = if reg == "bulk" { "bulk, volume D (this study)".to_string() } else { format!("{name} D_gb (this study)") };
+            let dem_region = cfg.analysis.dem_region();
+            if sp == "all" && (reg == dem_region || reg == "bulk") {
+                let label = match reg.as_str() {
+                    "bulk" => "bulk, volume D (this study)".to_string(),
+                    "gb_delta" => format!("{name} D_gb = δ·D_gb(all atoms)/δ (this study)"),
+                    _ => format!("{name} D_gb (this study)"),
+                };
                 plot_data.push((label, pts.clone()));
             }
             let temps = pts.iter().map(|p| p.t_k).fold(Vec::<f64>::new(), |mut v, t| {
@@ -172,7 +184,7 @@ pub(super) fn finish(
             match arrhenius::fit(&pts) {
                 Ok(f) => {
                     let t1 = arrhenius::TABLE1.iter().find(|r| r.boundary == name.trim());
-                    if sp == "all" && (reg == "gb" || reg == "bulk") {
+                    if sp == "all" && (reg == dem_region || reg == "bulk") {
                         laws.push((format!("{name} {reg} fit: D0={:.3e}, Q={:.0} kJ/mol", f.law.d0_m2_s, f.law.q_kj_mol()), f.law));
                     }
                     fits.push(FitRow {
@@ -180,9 +192,11 @@ pub(super) fn finish(
                         species: sp,
                         region: reg,
                         d0_m2_s: f.law.d0_m2_s,
-                        d0_se_m2_s: f.d0_se_m2_s,
+                        d0_se_m2_s: f.d0_se_m2_s * f.birge_ratio(),
                         q_kj_mol: f.law.q_kj_mol(),
-                        q_se_kj_mol: f.q_se_j_mol / 1e3,
+                        q_se_kj_mol: f.q_se_j_mol * f.birge_ratio() / 1e3,
+                        q_se_block_kj_mol: f.q_se_j_mol / 1e3,
+                        reduced_chi2: f.reduced_chi2,
                         points: f.points,
                         temperatures: temps.len(),
                         all_diffusive: runs
@@ -216,7 +230,7 @@ pub(super) fn finish(
     };
     let run_ref = |what: &str| format!("sinterscale md diffusion {} ({what})", file.display());
     let mut gb_fits = Vec::new();
-    for f in fits.iter().filter(|f| f.species == "all" && f.region == "gb") {
+    for f in fits.iter().filter(|f| f.species == "all" && f.region == cfg.analysis.dem_region()) {
         if !(f.q_kj_mol > 0.0 && f.d0_m2_s > 0.0 && f.d0_m2_s.is_finite()) {
             notes.push(format!(
                 "{}: fit D0 = {:.3e} m²/s, Q = {:.1} kJ/mol is not physical (noise larger than the temperature effect); not written to the card",
@@ -225,10 +239,15 @@ pub(super) fn finish(
             continue;
         }
         let runs_t: Vec<String> = runs.iter().filter(|r| r.system == f.system).map(|r| format!("{:.0}", r.t_k)).collect();
+        let estimator = match cfg.analysis.window_reference {
+            super::config::WindowReference::Slab => format!("D_inst of the δ = {} nm slab, all atoms", cfg.analysis.slab_width_nm),
+            super::config::WindowReference::AllAtoms => {
+                format!("δ·D_gb from all atoms over the boundary area ÷ δ = {} nm, linear-growth window", cfg.analysis.slab_width_nm)
+            }
+        };
         let what = format!(
-            "{}, D_inst of the δ = {} nm slab, all atoms, drift {:?}, {} K, {} ps each",
+            "{}, {estimator}, drift {:?}, {} K, {} ps each",
             f.system,
-            cfg.analysis.slab_width_nm,
             cfg.analysis.drift,
             runs_t.join("/"),
             cfg.md.production_ps
@@ -334,8 +353,17 @@ pub(super) fn finish(
     MaterialCard::from_file(&card_path)?;
     for f in &fits {
         progress(&format!(
-            "fit {} {} {}: D0 = {:.3e} ± {:.1e} m²/s, Q = {:.1} ± {:.1} kJ/mol ({} points)",
-            f.system, f.species, f.region, f.d0_m2_s, f.d0_se_m2_s, f.q_kj_mol, f.q_se_kj_mol, f.points
+            "fit {} {} {}: D0 = {:.3e} ± {:.1e} m²/s, Q = {:.1} ± {:.1} kJ/mol ({} points, χ²/dof = {:.2}{})",
+            f.system,
+            f.species,
+            f.region,
+            f.d0_m2_s,
+            f.d0_se_m2_s,
+            f.q_kj_mol,
+            f.q_se_kj_mol,
+            f.points,
+            f.reduced_chi2,
+            if f.q_se_kj_mol > f.q_se_block_kj_mol { format!(", errors scaled from ± {:.1} by √(χ²/dof)", f.q_se_block_kj_mol) } else { String::new() }
         ));
     }
     for r in &lattice_vs_t {

@@ -41,8 +41,15 @@ pub struct WindowInfo {
     /// The series the window was chosen (auto) or assessed (fixed) on: `gb all` or `bulk all`.
     pub reference: String,
     pub regime: crate::msd::Regime,
+    /// The criterion the window was chosen or assessed by (`analysis.window_criterion`).
+    #[serde(default)]
+    pub criterion: crate::msd::Criterion,
     /// Smallest and largest local slope d ln MSD/d ln t over the window.
     pub local_slope_range: [f64; 2],
+    /// Smallest and largest local dMSD/dt over the window relative to the window's slope
+    /// (null in results written before 2026-12-24).
+    #[serde(default)]
+    pub growth_range: Option<[f64; 2]>,
     /// MSD increase over the window, Å² (one atomic jump is ~6 Å²).
     pub msd_increment_a2: f64,
     /// D_inst of the reference series over the window's two geometric halves: (window [ps], D [m²/s]).
