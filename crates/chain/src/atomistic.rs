@@ -212,10 +212,14 @@ impl Stage for Atomistic {
         }
         // on the chain's threads (--threads), its runs spread over them
         let summary = env.pool.install(|| sinterscale_md::study::run_study(&cfg, &study_file, &mut |m: &str| say(&format!("  {m}"))))?;
-        let gb: Vec<_> = summary.fits.iter().filter(|f| f.system.starts_with('[')).collect();
-        // Fit for the DEM: Q known to max_q_err, at least three temperatures (a two-point fit has no
-        // degrees of freedom left for its error), and every run in the diffusive regime (else its
-        // D values are upper bounds).
+        // The boundaries' fits of the series the study hands on (all atoms of the slab, or δ·D_gb
+        // from all atoms over δ: `analysis.window_reference`), not the per-species ones.
+        let region = cfg.analysis.dem_region();
+        let gb: Vec<_> =
+            summary.fits.iter().filter(|f| f.system.starts_with('[') && f.species == "all" && f.region == region).collect();
+        // Fit for the DEM: Q known to max_q_err (its error scaled by the fit's Birge ratio), at
+        // least three temperatures (a two-point fit has no degrees of freedom left for its error),
+        // and every run in the diffusive regime (else its D values are upper bounds).
         let usable = |f: &&&sinterscale_md::study::FitRow| {
             f.q_se_kj_mol.is_finite()
                 && f.q_kj_mol > 0.0
@@ -259,8 +263,13 @@ impl Stage for Atomistic {
             }
             None => {
                 let avg = average()?;
+                let why = if c.quick && c.config.atomistic.study.is_none() {
+                    " (the quick profile's study, two temperatures of 6 ps, cannot give one; the default profile's does)"
+                } else {
+                    ""
+                };
                 lines.push_str(&format!(
-                    "  no grain-boundary fit has a Q error within {:.0} % from three or more temperatures in the diffusive regime: the DEM starts from the card's MD values (Table 1 average, D0 = {:.3e} m²/s, Q = {:.0} kJ/mol)\n",
+                    "  no grain-boundary fit has a Q error within {:.0} % from three or more temperatures in the diffusive regime{why}: the DEM starts from the card's MD values (Table 1 average, D0 = {:.3e} m²/s, Q = {:.0} kJ/mol)\n",
                     100.0 * max_q_err,
                     avg.d0_m2_s,
                     avg.q_kj_mol()

@@ -108,7 +108,8 @@ impl Stage for Calibration {
             let pressed = pool.install(|| hot_press::press_stage(&s, &mut |_m: &str| {}))?;
             specimens.push(Specimen { seed: base_seed + 1000 * j, pressed });
         }
-        let ((lo, hi), tol) = case.calibration_bracket();
+        let t_hold = case.dem.as_given()?.hold_temperature();
+        let ((lo, hi), tol) = case.calibration_bracket_for(start.q_j_mol, t_hold);
         let fit = case.calibration_fit();
         let (result, sims) = pool
             .install(|| {
@@ -121,7 +122,6 @@ impl Stage for Calibration {
         let x_first = result.specimens.as_ref().map_or(result.d0_m2_s, |s| s.ln_d0_first_specimen.exp());
         let best = sims.iter().rev().find(|x| x.0 == x_first).map(|x| x.1.clone()).unwrap_or_default();
         let first = sims.first().map(|x| x.1.clone()).unwrap_or_default();
-        let t_hold = case.dem.as_given()?.hold_temperature();
         let d_hold = |d0: f64| Arrhenius::new(d0, start.q_j_mol).eval(t_hold);
         let minutes = |c: &Curve| c.time_s.iter().zip(&c.relative_density).map(|(t, y)| (t / 60.0, *y)).collect::<Vec<_>>();
         let mut f =

@@ -87,7 +87,8 @@ pub struct DemConfig {
 pub struct CalibrationConfig {
     /// The measured curve (time_s,relative_density); default: a synthetic one (see the module doc).
     pub measured: Option<PathBuf>,
-    /// Bracket of D0b, m²/s (default 1e-6 .. 1e-3) and the tolerance on ln D0b (default 0.05).
+    /// Bracket of D0b, m²/s (default 1e-6 .. 1e-3 for Q = 213 kJ/mol, moved for the start law's Q so
+    /// that D at the hold temperature spans the same range) and the tolerance on ln D0b (default 0.05).
     pub d0_min_m2_s: Option<f64>,
     pub d0_max_m2_s: Option<f64>,
     pub tolerance_ln: Option<f64>,
@@ -135,6 +136,8 @@ pub mod defaults {
     pub const MAX_Q_RELATIVE_ERROR: f64 = 0.3;
     pub const D0_MIN_M2_S: f64 = 1e-6;
     pub const D0_MAX_M2_S: f64 = 1e-3;
+    /// The activation energy the default D0b bracket is for (the paper's, J/mol).
+    pub const BRACKET_Q_J_MOL: f64 = 213e3;
     pub const TOLERANCE_LN: f64 = 0.05;
     pub const SPECIMENS: usize = 4;
     pub const PRESSURES_PA: [f64; 3] = [5e6, 15e6, 30e6];
@@ -154,6 +157,7 @@ pub mod defaults {
 const SINTER_PAPER: &str = include_str!("../../../examples/dem/sinter-paper-30mpa.toml");
 const SINTER_QUICK: &str = include_str!("../../../examples/dem/sinter-quick.toml");
 const MD_QUICK: &str = include_str!("../../../examples/md/gb-diffusion-tiny.toml");
+const MD_DEFAULT: &str = include_str!("../../../examples/md/gb-diffusion-chain.toml");
 
 /// The DEM specimen and cycle of a case: its text (what the reuse hash covers) and its config,
 /// parsed once with the paths it names made absolute; each stage edits a copy of the struct.
@@ -295,9 +299,9 @@ impl Case {
                 input_files.push(base.join(p));
                 Some(read(Path::new(p))?)
             }
-            // Both profiles run the tiny study: a converged one takes hours (gb-diffusion-paper.toml),
-            // and its card can be passed as `[atomistic] study`.
-            None => Some(MD_QUICK.to_string()),
+            // The default profile's study gives a fit for the DEM in ~15 min on two cores (four
+            // temperatures, 500 ps each); the quick one's (2 × 6 ps) cannot, and the stage says so.
+            None => Some(if quick { MD_QUICK } else { MD_DEFAULT }.to_string()),
         };
         let measured = measured.or_else(|| config.calibration.measured.as_ref().map(|p| base.join(p)));
         if let Some(m) = &measured {
@@ -330,6 +334,21 @@ impl Case {
 
     pub fn calibration_fit(&self) -> sinterscale_dem::process::calibrate::CurveFit {
         self.config.calibration.fit.unwrap_or_default()
+    }
+
+    /// The D0b bracket for a start law of activation energy `q_j_mol`, the DEM's hold at
+    /// `t_hold_k`: as given, else the default bracket (meant for the paper's Q = 213 kJ/mol)
+    /// moved so that the D at the hold temperature spans the same range, [2.2e-13, 2.2e-10]
+    /// m²/s at 1673 K. An MD start with Q = 157 kJ/mol would otherwise need a D0b at the
+    /// default bracket's lower edge to give the paper's D_gb(1673 K).
+    pub fn calibration_bracket_for(&self, q_j_mol: f64, t_hold_k: f64) -> ((f64, f64), f64) {
+        let ((lo, hi), tol) = self.calibration_bracket();
+        let c = &self.config.calibration;
+        let k = (q_j_mol - defaults::BRACKET_Q_J_MOL) / (sinterscale_core::constants::R_GAS_J_PER_MOL_K * t_hold_k);
+        let scale = if k.is_finite() { k.exp() } else { 1.0 };
+        let lo = if c.d0_min_m2_s.is_some() { lo } else { lo * scale };
+        let hi = if c.d0_max_m2_s.is_some() { hi } else { hi * scale };
+        ((lo, hi), tol)
     }
 
     pub fn calibration_bracket(&self) -> ((f64, f64), f64) {
@@ -519,6 +538,13 @@ mod tests {
         let c = Case::load(None, true, None).unwrap();
         assert_eq!(c.moduli_pressures(), vec![5e6, 15e6, 30e6]);
         assert_eq!(c.calibration_bracket(), ((1e-6, 1e-3), 0.05));
+        // For another Q the bracket gives the same D at the hold temperature as the paper's Q
+        // gives with [1e-6, 1e-3].
+        assert_eq!(c.calibration_bracket_for(213e3, 1673.0), ((1e-6, 1e-3), 0.05));
+        let d = |d0: f64, q: f64| sinterscale_core::arrhenius::Arrhenius::new(d0, q).eval(1673.0);
+        let ((lo, hi), _) = c.calibration_bracket_for(157e3, 1673.0);
+        assert!((d(lo, 157e3) / d(1e-6, 213e3) - 1.0).abs() < 1e-12 && (d(hi, 157e3) / d(1e-3, 213e3) - 1.0).abs() < 1e-12, "{lo} {hi}");
+        assert!(lo < 1e-7, "{lo}");
         assert!(c.md_study.is_some() && c.measured.is_none());
         assert_eq!(c.dem.as_given().unwrap().hold_temperature(), 1673.0);
     }
