@@ -215,8 +215,7 @@ impl Stage for Atomistic {
         // The boundaries' fits of the series the study hands on (all atoms of the slab, or δ·D_gb
         // from all atoms over δ: `analysis.window_reference`), not the per-species ones.
         let region = cfg.analysis.dem_region();
-        let gb: Vec<_> =
-            summary.fits.iter().filter(|f| f.system.starts_with('[') && f.species == "all" && f.region == region).collect();
+        let gb: Vec<_> = summary.fits.iter().filter(|f| f.system.starts_with('[') && f.species == "all" && f.region == region).collect();
         // Fit for the DEM: Q known to max_q_err (its error scaled by the fit's Birge ratio), at
         // least three temperatures (a two-point fit has no degrees of freedom left for its error),
         // and every run in the diffusive regime (else its D values are upper bounds).

@@ -408,7 +408,10 @@ mod tests {
             assert!(scaled_range.contains(&scaled), "stated error {stated}: Birge-scaled 1σ coverage {scaled}");
         }
         // no degrees of freedom, or no stated errors: no scale
-        let two = [ArrheniusPoint { t_k: 1500.0, d_m2_s: 1e-12, d_err_m2_s: Some(1e-15) }, ArrheniusPoint { t_k: 1600.0, d_m2_s: 1e-11, d_err_m2_s: Some(1e-14) }];
+        let two = [
+            ArrheniusPoint { t_k: 1500.0, d_m2_s: 1e-12, d_err_m2_s: Some(1e-15) },
+            ArrheniusPoint { t_k: 1600.0, d_m2_s: 1e-11, d_err_m2_s: Some(1e-14) },
+        ];
         assert_eq!(fit(&two).unwrap().birge_ratio(), 1.0);
     }
 

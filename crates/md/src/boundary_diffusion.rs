@@ -11,8 +11,8 @@
 
 use crate::gb::dz_periodic;
 use crate::msd::{
-    delta_d_all_atoms, diffusion, diffusion_auto, diffusion_fixed, msd, Criterion, Drift, Estimate, Frames, MsdError, MsdSpec, Regime, Region,
-    WindowChoice,
+    delta_d_all_atoms, diffusion, diffusion_auto, diffusion_fixed, msd, Criterion, Drift, Estimate, Frames, MsdError, MsdSpec, Regime,
+    Region, WindowChoice,
 };
 use serde::Serialize;
 

@@ -632,13 +632,7 @@ pub struct AutoDiffusion {
     pub window_scan: Vec<((f64, f64), Estimate)>,
 }
 
-pub fn diffusion_auto(
-    fr: &Frames,
-    spec: &MsdSpec,
-    criterion: Criterion,
-    tolerance: f64,
-    blocks: usize,
-) -> Result<AutoDiffusion, MsdError> {
+pub fn diffusion_auto(fr: &Frames, spec: &MsdSpec, criterion: Criterion, tolerance: f64, blocks: usize) -> Result<AutoDiffusion, MsdError> {
     let curve = msd(fr, spec)?;
     let choice = diffusive_window(&curve, criterion, tolerance)?;
     let result = diffusion(fr, spec, choice.window_ps, blocks)?;

@@ -169,8 +169,9 @@ fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
 
 fn sinter_text(s: &hot_press::SinterSummary) -> String {
     let w = &s.stage_wall_s;
+    let inner = |x: Option<f64>| x.map_or_else(|| "empty: the column is thinner than its margins".to_string(), |v| format!("{v:.4}"));
     format!(
-        "{}\n  particles {}, threads {}{}, D0b {:.4e} m²/s, Q {:.1} kJ/mol\n  wall {:.2} s: settle {:.2}, press {:.2}, heating {:.2}, hold {:.2}, cooling {:.2}\n  cold pressing: {} steps at dt {:.3e} s (mass scale {}), green density {:.4} (inner {:.4})\n  cycle: {} steps at dt {:.3e} s, mass scale {:.3e} (k_max {:.3e} N/m), punch mass {:.3e} kg\n  relative density: start of hold {:.4} (inner {:.4}), end of hold {:.4} (inner {:.4}), final {:.4}\n  shrinkage {:.4}, neck a/r {:.4}, largest density drop in the hold {:.2e}\n  quasi-static: kinetic/elastic ≤ {:.3e}, unbalanced force ratio ≤ {:.3e}, pressure error in the hold ≤ {:.3e}\n{}  outputs: {}\n",
+        "{}\n  particles {}, threads {}{}, D0b {:.4e} m²/s, Q {:.1} kJ/mol\n  wall {:.2} s: settle {:.2}, press {:.2}, heating {:.2}, hold {:.2}, cooling {:.2}\n  cold pressing: {} steps at dt {:.3e} s (mass scale {}), green density {:.4} (inner {:.4})\n  cycle: {} steps at dt {:.3e} s, mass scale {:.3e} (k_max {:.3e} N/m), punch mass {:.3e} kg\n  relative density: start of hold {:.4} (inner {}), end of hold {:.4} (inner {}), final {:.4}\n  shrinkage {:.4}, neck a/r {:.4}, largest density drop in the hold {:.2e}\n  quasi-static: kinetic/elastic ≤ {:.3e}, unbalanced force ratio ≤ {:.3e}, pressure error in the hold ≤ {:.3e}\n{}  outputs: {}\n",
         if s.title.is_empty() { "dem sinter" } else { &s.title },
         s.particles,
         s.threads,
@@ -194,9 +195,9 @@ fn sinter_text(s: &hot_press::SinterSummary) -> String {
         s.stiffness_estimate_n_m,
         s.punch_mass_kg,
         s.relative_density_hold_start,
-        s.relative_density_inner_hold_start,
+        inner(s.relative_density_inner_hold_start),
         s.relative_density_end_of_hold,
-        s.relative_density_inner_end_of_hold,
+        inner(s.relative_density_inner_end_of_hold),
         s.relative_density_final,
         s.shrinkage_final,
         s.neck_radius_over_r_final,

@@ -26,9 +26,11 @@ use std::path::PathBuf;
 /// Stages: atomistic, pressing, sintering, calibration, moduli, macro. Stages whose inputs
 /// (settings, input files, code version) have not changed since they last ran in the run
 /// directory are reused; --force reruns all, --from STAGE reruns STAGE and those after it,
-/// --only STAGE runs just that stage (the earlier ones must have run). --quick runs a small
-/// specimen and a tiny MD study (minutes). Writes RUN/provenance.json, RUN/report.md and
-/// RUN/report.html.
+/// --only STAGE runs just that stage (the earlier ones must have run). The default profile's
+/// MD study (four temperatures of 500 ps, ~15 min on two cores) gives the DEM its starting
+/// D0b, Q; --quick runs a small specimen and a tiny MD study (minutes) whose fit is too
+/// uncertain, so its DEM starts from the card's Table 1 values, saying so. Writes
+/// RUN/provenance.json, RUN/report.md and RUN/report.html.
 ///
 /// Example: sinter run --quick
 ///          sinter run my-case.toml --out runs/my-case --measured my-curve.csv --json

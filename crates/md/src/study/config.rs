@@ -472,6 +472,16 @@ mod tests {
         assert!(e.contains("bulk.vacancy_species"), "{e}");
         let e = err_of(d.path(), &format!("{ok}[md]\nequilibration_ps = -1\n"));
         assert!(e.contains("md.equilibration_ps"), "{e}");
+        let e = err_of(d.path(), &format!("{ok}[analysis]\nwindow_reference = \"all_atoms\"\n"));
+        assert!(e.contains("analysis.window_reference") && e.contains("linear_growth"), "{e}");
+        let e = err_of(d.path(), &format!("{ok}[analysis]\nwindow_criterion = \"linear\"\n"));
+        assert!(e.contains("window_criterion") && e.contains("linear_growth"), "{e}");
+        load(&write(
+            d.path(),
+            "lin.toml",
+            &format!("{ok}[analysis]\nwindow_criterion = \"linear_growth\"\nwindow_reference = \"all_atoms\"\n"),
+        ))
+        .unwrap();
     }
 
     /// The shipped study examples parse and pass the checks.

@@ -496,6 +496,24 @@ window_ps = [0.05, 0.2]
         assert!(log.iter().filter(|m| m.contains("re-analysing")).count() == 2, "{log:?}");
         assert!(!log.iter().any(|m| m.contains("production (NVT)")), "{log:?}");
         assert!(re.runs[0].series.iter().any(|s| s.region == "gb@1nm"));
+        // The window on the all-atom MSD: each run adds D_gb = δ·D_gb(all atoms)/δ, whose δ·D
+        // is the run's all-atom δ·D (computed apart, by msd::delta_d_all_atoms), and the card
+        // takes that series' fit.
+        let text = text.replace("[analysis]", "[analysis]\nwindow_criterion = \"linear_growth\"\nwindow_reference = \"all_atoms\"");
+        write(&b, "study.toml", &text);
+        let re = run_file(&fb, &mut |_| {}).unwrap();
+        for r in &re.runs {
+            let w = r.window.as_ref().unwrap();
+            assert!(w.reference == "all atoms" && w.criterion == crate::msd::Criterion::LinearGrowth, "{w:?}");
+            let s = r.series.iter().find(|s| s.region == "gb_delta").expect("a gb_delta series");
+            let (dd, all) = (s.delta_d_m3_s.unwrap(), r.delta_d_all_atoms_m3_s.unwrap().value);
+            assert!((dd - all).abs() <= 1e-12 * all.abs(), "{} K: δ·D {dd} vs all atoms {all}", r.t_k);
+        }
+        let fit = re.fits.iter().find(|f| f.species == "all" && f.region == "gb_delta").expect("a gb_delta fit");
+        let card = MaterialCard::from_file(&re.card).unwrap();
+        if let Some(row) = card.md_gb_diffusion.iter().find(|r| r.d0.source == SourceKind::Md) {
+            assert!((row.q.value - fit.q_kj_mol).abs() < 1e-9 * fit.q_kj_mol.abs(), "{} vs {}", row.q.value, fit.q_kj_mol);
+        }
     }
 
     /// The outputs of the study in `dir`, minus its wall times and its own path: the table, the

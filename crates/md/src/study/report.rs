@@ -245,13 +245,8 @@ pub(super) fn finish(
                 format!("δ·D_gb from all atoms over the boundary area ÷ δ = {} nm, linear-growth window", cfg.analysis.slab_width_nm)
             }
         };
-        let what = format!(
-            "{}, {estimator}, drift {:?}, {} K, {} ps each",
-            f.system,
-            cfg.analysis.drift,
-            runs_t.join("/"),
-            cfg.md.production_ps
-        );
+        let what =
+            format!("{}, {estimator}, drift {:?}, {} K, {} ps each", f.system, cfg.analysis.drift, runs_t.join("/"), cfg.md.production_ps);
         let row = DiffusionCard {
             boundary: f.system.clone(),
             d0: Quantity::new(f.d0_m2_s, "m2/s", Dimension::Diffusivity, SourceKind::Md, run_ref(&what)).with_uncertainty(f.d0_se_m2_s),
@@ -363,7 +358,11 @@ pub(super) fn finish(
             f.q_se_kj_mol,
             f.points,
             f.reduced_chi2,
-            if f.q_se_kj_mol > f.q_se_block_kj_mol { format!(", errors scaled from ± {:.1} by √(χ²/dof)", f.q_se_block_kj_mol) } else { String::new() }
+            if f.q_se_kj_mol > f.q_se_block_kj_mol {
+                format!(", errors scaled from ± {:.1} by √(χ²/dof)", f.q_se_block_kj_mol)
+            } else {
+                String::new()
+            }
         ));
     }
     for r in &lattice_vs_t {

@@ -233,9 +233,11 @@ pub struct SinterSummary {
     pub hold_start_s: f64,
     pub hold_end_s: f64,
     pub relative_density_hold_start: f64,
-    pub relative_density_inner_hold_start: f64,
+    /// In the inner cylinder; None when it is empty (a column that has shrunk below its two
+    /// margins, e.g. the paper's disc, two diameters thick, at the density of a fast D).
+    pub relative_density_inner_hold_start: Option<f64>,
     pub relative_density_end_of_hold: f64,
-    pub relative_density_inner_end_of_hold: f64,
+    pub relative_density_inner_end_of_hold: Option<f64>,
     pub relative_density_final: f64,
     pub shrinkage_final: f64,
     pub neck_radius_over_r_final: f64,
