@@ -498,7 +498,7 @@ pub fn local_linear_slope(c: &MsdCurve) -> Vec<f64> {
 /// it ((NaN, NaN) when the window slope is not positive).
 fn growth_over(c: &MsdCurve, local: &[f64], k0: usize, k1: usize) -> (f64, (f64, f64)) {
     let w = if k1 > k0 { fit_line(&c.lag_ps[k0..=k1], &c.msd_a2[k0..=k1]).0 } else { local[k1] };
-    if !(w > 0.0) {
+    if w.is_nan() || w <= 0.0 {
         return (w, (f64::NAN, f64::NAN));
     }
     let r = local[k0..=k1].iter().filter(|v| v.is_finite()).map(|v| v / w);

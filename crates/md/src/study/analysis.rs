@@ -276,13 +276,18 @@ pub(super) fn analyse(
     table.write_csv(&csv)?;
     if let Some(wi) = &window_info {
         progress(&format!(
-            "{name} {t} K: window [{:.2}, {:.2}] ps ({}, {}): local slope {:.2}–{:.2}, MSD increment {:.2} Å²{}",
+            "{name} {t} K: window [{:.2}, {:.2}] ps ({}, {}, by {}): local log slope {:.2}–{:.2}{}, MSD increment {:.2} Å²{}",
             w[0],
             w[1],
             wi.mode,
             wi.reference,
+            match wi.criterion {
+                crate::msd::Criterion::LogSlope => "log slope",
+                crate::msd::Criterion::LinearGrowth => "linear growth",
+            },
             wi.local_slope_range[0],
             wi.local_slope_range[1],
+            wi.growth_range.map_or(String::new(), |g| format!(", local dMSD/dt {:.2}–{:.2} × the window's", g[0], g[1])),
             wi.msd_increment_a2,
             if wi.regime == Regime::Diffusive { "" } else { " — NOT the diffusive regime: D is an upper bound" }
         ));
