@@ -235,14 +235,8 @@ impl Stage for Atomistic {
         );
         for f in &summary.fits {
             lines.push_str(&format!(
-                "  {} {} {}: D0 = {:.3e} ± {:.1e} m²/s, Q = {:.0} ± {:.0} kJ/mol ({} temperatures, {})\n",
-                f.system,
-                f.species,
-                f.region,
-                f.d0_m2_s,
-                f.d0_se_m2_s,
-                f.q_kj_mol,
-                f.q_se_kj_mol,
+                "  {} ({} temperatures, {})\n",
+                f.law_text(),
                 f.temperatures,
                 if f.all_diffusive { "every run diffusive" } else { "not every run in the diffusive regime: upper bounds" }
             ));

@@ -37,6 +37,16 @@ pub struct FitRow {
     pub table1_q_kj_mol: Option<f64>,
 }
 
+impl FitRow {
+    /// `SYSTEM SPECIES REGION: D0 = … ± … m²/s, Q = … ± … kJ/mol`, as the study and the chain print it.
+    pub fn law_text(&self) -> String {
+        format!(
+            "{} {} {}: D0 = {:.3e} ± {:.1e} m²/s, Q = {:.1} ± {:.1} kJ/mol",
+            self.system, self.species, self.region, self.d0_m2_s, self.d0_se_m2_s, self.q_kj_mol, self.q_se_kj_mol
+        )
+    }
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct StudySummary {
     pub config: PathBuf,
@@ -348,14 +358,8 @@ pub(super) fn finish(
     MaterialCard::from_file(&card_path)?;
     for f in &fits {
         progress(&format!(
-            "fit {} {} {}: D0 = {:.3e} ± {:.1e} m²/s, Q = {:.1} ± {:.1} kJ/mol ({} points, χ²/dof = {:.2}{})",
-            f.system,
-            f.species,
-            f.region,
-            f.d0_m2_s,
-            f.d0_se_m2_s,
-            f.q_kj_mol,
-            f.q_se_kj_mol,
+            "fit {} ({} points, χ²/dof = {:.2}{})",
+            f.law_text(),
             f.points,
             f.reduced_chi2,
             if f.q_se_kj_mol > f.q_se_block_kj_mol {
