@@ -127,6 +127,8 @@ pub fn random_loose(n: usize, dist: &SizeDistribution, die_radius: f64, height: 
             r = dist.sample(&mut rng);
         }
     }
+    p.centres.shrink_to_fit();
+    p.radii.shrink_to_fit();
     Ok(p)
 }
 

@@ -3,7 +3,9 @@
 //! `Points`, every array inline as `format="binary"` (base64 of a UInt32 byte-count header
 //! followed by the little-endian payload, as VTK itself writes them).
 
+use sinterscale_core::io::AtomicFile;
 use sinterscale_core::InputError;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 const B64: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
@@ -29,23 +31,112 @@ pub enum Array<'a> {
     I32 { name: &'a str, components: usize, values: Vec<i32> },
 }
 
-fn encoded(payload: Vec<u8>) -> String {
-    let mut b = (payload.len() as u32).to_le_bytes().to_vec();
-    b.extend_from_slice(&payload);
-    base64(&b)
+/// Base64 as it is written: whole 3-byte groups go out at once, the last one or two bytes wait
+/// for the next write or for [`B64Writer::finish`] (padding).
+struct B64Writer<'w> {
+    out: &'w mut dyn Write,
+    carry: [u8; 2],
+    carried: usize,
+    buf: Vec<u8>,
 }
 
-fn data_array(a: &Array) -> String {
-    match a {
-        Array::F64 { name, components, values } => format!(
-            "        <DataArray type=\"Float64\" Name=\"{name}\" NumberOfComponents=\"{components}\" format=\"binary\">\n          {}\n        </DataArray>\n",
-            encoded(values.iter().flat_map(|v| v.to_le_bytes()).collect())
-        ),
-        Array::I32 { name, components, values } => format!(
-            "        <DataArray type=\"Int32\" Name=\"{name}\" NumberOfComponents=\"{components}\" format=\"binary\">\n          {}\n        </DataArray>\n",
-            encoded(values.iter().flat_map(|v| v.to_le_bytes()).collect())
-        ),
+impl<'w> B64Writer<'w> {
+    fn new(out: &'w mut dyn Write) -> Self {
+        B64Writer { out, carry: [0; 2], carried: 0, buf: Vec::with_capacity(4 * 1024) }
     }
+
+    fn group(&mut self, b: [u8; 3], len: usize) {
+        let v = ((b[0] as u32) << 16) | ((b[1] as u32) << 8) | b[2] as u32;
+        self.buf.push(B64[(v >> 18) as usize & 63]);
+        self.buf.push(B64[(v >> 12) as usize & 63]);
+        self.buf.push(if len > 1 { B64[(v >> 6) as usize & 63] } else { b'=' });
+        self.buf.push(if len > 2 { B64[v as usize & 63] } else { b'=' });
+    }
+
+    fn push(&mut self, mut data: &[u8]) -> std::io::Result<()> {
+        while self.carried > 0 && !data.is_empty() {
+            if self.carried == 2 {
+                let b = [self.carry[0], self.carry[1], data[0]];
+                self.group(b, 3);
+                self.carried = 0;
+                data = &data[1..];
+            } else {
+                self.carry[1] = data[0];
+                self.carried = 2;
+                data = &data[1..];
+            }
+        }
+        let whole = data.len() / 3 * 3;
+        for c in data[..whole].chunks_exact(3) {
+            self.group([c[0], c[1], c[2]], 3);
+            if self.buf.len() >= 4 * 1024 {
+                self.out.write_all(&self.buf)?;
+                self.buf.clear();
+            }
+        }
+        for &b in &data[whole..] {
+            self.carry[self.carried] = b;
+            self.carried += 1;
+        }
+        Ok(())
+    }
+
+    fn finish(mut self) -> std::io::Result<()> {
+        if self.carried > 0 {
+            let b = [self.carry[0], if self.carried > 1 { self.carry[1] } else { 0 }, 0];
+            self.group(b, self.carried);
+        }
+        self.out.write_all(&self.buf)
+    }
+}
+
+/// One `DataArray` element: a UInt32 byte count, then `count` values of `bytes` bytes each, as
+/// one base64 stream.
+fn write_array<T, const B: usize>(
+    w: &mut dyn Write,
+    vtk_type: &str,
+    name: &str,
+    components: usize,
+    values: impl ExactSizeIterator<Item = T>,
+    le: impl Fn(T) -> [u8; B],
+) -> std::io::Result<()> {
+    writeln!(w, "        <DataArray type=\"{vtk_type}\" Name=\"{name}\" NumberOfComponents=\"{components}\" format=\"binary\">")?;
+    w.write_all(b"          ")?;
+    let mut b = B64Writer::new(w);
+    b.push(&((values.len() * B) as u32).to_le_bytes())?;
+    for v in values {
+        b.push(&le(v))?;
+    }
+    b.finish()?;
+    w.write_all(b"\n        </DataArray>\n")
+}
+
+fn write_f64s(w: &mut dyn Write, name: &str, components: usize, values: &[f64]) -> std::io::Result<()> {
+    write_array(w, "Float64", name, components, values.iter().copied(), f64::to_le_bytes)
+}
+
+fn write_i32s(w: &mut dyn Write, name: &str, components: usize, values: impl ExactSizeIterator<Item = i32>) -> std::io::Result<()> {
+    write_array(w, "Int32", name, components, values, i32::to_le_bytes)
+}
+
+fn write_data_array(w: &mut dyn Write, a: &Array) -> std::io::Result<()> {
+    match a {
+        Array::F64 { name, components, values } => write_f64s(w, name, *components, values),
+        Array::I32 { name, components, values } => write_i32s(w, name, *components, values.iter().copied()),
+    }
+}
+
+/// A cell block: the connectivity of `count` cells (the ends of `offsets`) and the offsets.
+fn write_cells(
+    w: &mut dyn Write,
+    tag: &str,
+    connectivity: impl ExactSizeIterator<Item = i32>,
+    offsets: impl ExactSizeIterator<Item = i32>,
+) -> std::io::Result<()> {
+    writeln!(w, "      <{tag}>")?;
+    write_i32s(w, "connectivity", 1, connectivity)?;
+    write_i32s(w, "offsets", 1, offsets)?;
+    writeln!(w, "      </{tag}>")
 }
 
 /// A VTK PolyData piece: points with point arrays, and cells (a vertex per point, lines,
@@ -62,69 +153,102 @@ pub struct PolyData<'a> {
     pub cell_data: Vec<Array<'a>>,
 }
 
-fn cells(tag: &str, cells: &[&[i32]]) -> String {
-    let mut offsets = Vec::with_capacity(cells.len());
-    let mut conn = Vec::new();
-    for c in cells {
-        conn.extend_from_slice(c);
-        offsets.push(conn.len() as i32);
+/// The `.vtp` of a piece, written as it is encoded (a frame of 10⁶ spheres is ~120 MB of text:
+/// held whole in memory it was the peak of a large run).
+#[allow(clippy::too_many_arguments)]
+fn write_piece(
+    w: &mut dyn Write,
+    points: &[f64],
+    point_data: &[Array],
+    verts: bool,
+    lines: &[[i32; 2]],
+    polys: &[Vec<i32>],
+    cell_data: &[Array],
+) -> std::io::Result<()> {
+    let n = points.len() / 3;
+    let nv = if verts { n } else { 0 };
+    w.write_all(
+        b"<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt32\">\n",
+    )?;
+    w.write_all(b"  <PolyData>\n")?;
+    writeln!(
+        w,
+        "    <Piece NumberOfPoints=\"{n}\" NumberOfVerts=\"{nv}\" NumberOfLines=\"{}\" NumberOfStrips=\"0\" NumberOfPolys=\"{}\">",
+        lines.len(),
+        polys.len()
+    )?;
+    let has = |name: &str| point_data.iter().any(|a| matches!(a, Array::F64 { name: m, .. } if *m == name));
+    w.write_all(if has("radius") { b"      <PointData Scalars=\"radius\">\n" } else { b"      <PointData>\n" })?;
+    for a in point_data {
+        write_data_array(w, a)?;
     }
-    format!(
-        "      <{tag}>\n{}{}      </{tag}>\n",
-        data_array(&Array::I32 { name: "connectivity", components: 1, values: conn }),
-        data_array(&Array::I32 { name: "offsets", components: 1, values: offsets })
-    )
+    w.write_all(b"      </PointData>\n")?;
+    if !cell_data.is_empty() {
+        w.write_all(b"      <CellData>\n")?;
+        for a in cell_data {
+            write_data_array(w, a)?;
+        }
+        w.write_all(b"      </CellData>\n")?;
+    }
+    w.write_all(b"      <Points>\n")?;
+    write_f64s(w, "Points", 3, points)?;
+    w.write_all(b"      </Points>\n")?;
+    if verts {
+        write_cells(w, "Verts", 0..n as i32, 1..n as i32 + 1)?;
+    }
+    if !lines.is_empty() {
+        write_cells(w, "Lines", Counted(lines.iter().flatten().copied(), 2 * lines.len()), (1..lines.len() as i32 + 1).map(|k| 2 * k))?;
+    }
+    if !polys.is_empty() {
+        let conn = polys.iter().flatten().copied();
+        let total: usize = polys.iter().map(Vec::len).sum();
+        let offsets = polys.iter().scan(0i32, |end, p| {
+            *end += p.len() as i32;
+            Some(*end)
+        });
+        write_cells(w, "Polys", Counted(conn, total), Counted(offsets, polys.len()))?;
+    }
+    w.write_all(b"    </Piece>\n  </PolyData>\n</VTKFile>\n")
 }
 
+/// An iterator with its length known in advance (for the byte-count header).
+struct Counted<I>(I, usize);
+
+impl<I: Iterator> Iterator for Counted<I> {
+    type Item = I::Item;
+    fn next(&mut self) -> Option<I::Item> {
+        let v = self.0.next();
+        if v.is_some() {
+            self.1 -= 1;
+        }
+        v
+    }
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        (self.1, Some(self.1))
+    }
+}
+
+impl<I: Iterator> ExactSizeIterator for Counted<I> {}
+
 impl PolyData<'_> {
+    /// Writes the `.vtp` to `w` as it is encoded.
+    pub fn write_xml(&self, w: &mut dyn Write) -> std::io::Result<()> {
+        write_piece(w, &self.points, &self.point_data, self.verts, &self.lines, &self.polys, &self.cell_data)
+    }
+
     /// The `.vtp` text.
     pub fn to_xml(&self) -> String {
-        let n = self.points.len() / 3;
-        let nv = if self.verts { n } else { 0 };
-        let mut s = String::new();
-        s.push_str(
-            "<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt32\">\n",
-        );
-        s.push_str("  <PolyData>\n");
-        s.push_str(&format!(
-            "    <Piece NumberOfPoints=\"{n}\" NumberOfVerts=\"{nv}\" NumberOfLines=\"{}\" NumberOfStrips=\"0\" NumberOfPolys=\"{}\">\n",
-            self.lines.len(),
-            self.polys.len()
-        ));
-        let has = |name: &str| self.point_data.iter().any(|a| matches!(a, Array::F64 { name: m, .. } if *m == name));
-        s.push_str(if has("radius") { "      <PointData Scalars=\"radius\">\n" } else { "      <PointData>\n" });
-        for a in &self.point_data {
-            s.push_str(&data_array(a));
-        }
-        s.push_str("      </PointData>\n");
-        if !self.cell_data.is_empty() {
-            s.push_str("      <CellData>\n");
-            for a in &self.cell_data {
-                s.push_str(&data_array(a));
-            }
-            s.push_str("      </CellData>\n");
-        }
-        s.push_str("      <Points>\n");
-        s.push_str(&data_array(&Array::F64 { name: "Points", components: 3, values: self.points.clone() }));
-        s.push_str("      </Points>\n");
-        if self.verts {
-            let v: Vec<[i32; 1]> = (0..n as i32).map(|i| [i]).collect();
-            s.push_str(&cells("Verts", &v.iter().map(|c| &c[..]).collect::<Vec<_>>()));
-        }
-        if !self.lines.is_empty() {
-            s.push_str(&cells("Lines", &self.lines.iter().map(|c| &c[..]).collect::<Vec<_>>()));
-        }
-        if !self.polys.is_empty() {
-            s.push_str(&cells("Polys", &self.polys.iter().map(|c| &c[..]).collect::<Vec<_>>()));
-        }
-        s.push_str("    </Piece>\n  </PolyData>\n</VTKFile>\n");
-        s
+        let mut v = Vec::new();
+        self.write_xml(&mut v).expect("writing to memory does not fail");
+        String::from_utf8(v).expect("the .vtp text is ASCII")
     }
 }
 
 /// The `.vtp` text for points `xyz` (3 per point, a vertex cell each) and point arrays.
 pub fn polydata(xyz: &[f64], arrays: &[Array]) -> String {
-    PolyData { points: xyz.to_vec(), point_data: arrays.to_vec(), verts: true, ..Default::default() }.to_xml()
+    let mut v = Vec::new();
+    write_piece(&mut v, xyz, arrays, true, &[], &[], &[]).expect("writing to memory does not fail");
+    String::from_utf8(v).expect("the .vtp text is ASCII")
 }
 
 /// Frames written so far, for the `.pvd` index.
@@ -166,18 +290,20 @@ impl Series {
 
     /// Writes frame `FRAME` as DIR/STEM_NNNNN.vtp and rewrites DIR/STEM.pvd, both atomically.
     pub fn write(&mut self, time: f64, xyz: &[f64], arrays: &[Array]) -> Result<PathBuf, InputError> {
-        self.write_text(time, &polydata(xyz, arrays))
+        self.write_with(time, &mut |w| write_piece(w, xyz, arrays, true, &[], &[], &[]))
     }
 
     /// [`Series::write`] of any piece (walls, necks).
     pub fn write_polydata(&mut self, time: f64, piece: &PolyData) -> Result<PathBuf, InputError> {
-        self.write_text(time, &piece.to_xml())
+        self.write_with(time, &mut |w| piece.write_xml(w))
     }
 
-    fn write_text(&mut self, time: f64, vtp: &str) -> Result<PathBuf, InputError> {
+    fn write_with(&mut self, time: f64, body: &mut dyn FnMut(&mut dyn Write) -> std::io::Result<()>) -> Result<PathBuf, InputError> {
         let name = format!("{}_{:05}.vtp", self.stem, self.frames.len());
         let path = self.dir.join(&name);
-        sinterscale_core::io::atomic_write(&path, vtp.as_bytes())?;
+        let mut f = AtomicFile::create(&path)?;
+        body(&mut f).map_err(|source| InputError::Write { path: path.clone(), source })?;
+        f.commit()?;
         self.frames.push((time - self.time_origin, name));
         let mut pvd = String::from(
             "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"1.0\" byte_order=\"LittleEndian\">\n  <Collection>\n",
@@ -216,5 +342,60 @@ mod tests {
         raw.extend_from_slice(&0.5f64.to_le_bytes());
         raw.extend_from_slice(&0.25f64.to_le_bytes());
         assert_eq!(line, base64(&raw));
+    }
+
+    fn raw<const B: usize>(vals: impl Iterator<Item = [u8; B]>) -> Vec<u8> {
+        let body: Vec<u8> = vals.flatten().collect();
+        let mut r = (body.len() as u32).to_le_bytes().to_vec();
+        r.extend(body);
+        r
+    }
+
+    /// The line after the `n`-th DataArray named `name` in `text`.
+    fn payload<'t>(text: &'t str, name: &str, nth: usize) -> &'t str {
+        let key = format!("Name=\"{name}\"");
+        let lines: Vec<&str> = text.lines().collect();
+        let at = lines.iter().enumerate().filter(|(_, l)| l.contains(&key)).nth(nth).unwrap().0;
+        lines[at + 1].trim()
+    }
+
+    /// The streamed arrays are the one-shot base64 of the same bytes, for lengths around the
+    /// writer's 4 kB buffer and every remainder of the byte count mod 3 (f64: 8 B, i32: 4 B).
+    #[test]
+    fn streamed_arrays_equal_the_one_shot_encoding() {
+        for n in [0usize, 1, 2, 3, 4, 5, 511, 512, 513, 1536, 4097] {
+            let v: Vec<f64> = (0..n).map(|k| (k as f64).sin() * 1e-6).collect();
+            let mut out = Vec::new();
+            write_f64s(&mut out, "a", 1, &v).unwrap();
+            let text = String::from_utf8(out).unwrap();
+            assert_eq!(payload(&text, "a", 0), base64(&raw(v.iter().map(|x| x.to_le_bytes()))), "{n} f64");
+            let k: Vec<i32> = (0..n as i32).map(|k| k * 7919 - 3).collect();
+            let mut out = Vec::new();
+            write_i32s(&mut out, "b", 1, k.iter().copied()).unwrap();
+            let text = String::from_utf8(out).unwrap();
+            assert_eq!(payload(&text, "b", 0), base64(&raw(k.iter().map(|x| x.to_le_bytes()))), "{n} i32");
+        }
+    }
+
+    /// Cells: VTK's connectivity and end offsets, for vertices, lines and polygons.
+    #[test]
+    fn cell_blocks_hold_connectivity_and_end_offsets() {
+        let piece = PolyData {
+            points: vec![0.0; 12],
+            verts: true,
+            lines: vec![[0, 1], [1, 2]],
+            polys: vec![vec![0, 1, 2], vec![2, 1, 0, 3]],
+            ..Default::default()
+        };
+        let s = piece.to_xml();
+        assert!(s.contains("NumberOfPoints=\"4\" NumberOfVerts=\"4\" NumberOfLines=\"2\" NumberOfStrips=\"0\" NumberOfPolys=\"2\""));
+        let i32s = |v: &[i32]| base64(&raw(v.iter().map(|x| x.to_le_bytes())));
+        // Verts, Lines, Polys in that order
+        assert_eq!(payload(&s, "connectivity", 0), i32s(&[0, 1, 2, 3]));
+        assert_eq!(payload(&s, "offsets", 0), i32s(&[1, 2, 3, 4]));
+        assert_eq!(payload(&s, "connectivity", 1), i32s(&[0, 1, 1, 2]));
+        assert_eq!(payload(&s, "offsets", 1), i32s(&[2, 4]));
+        assert_eq!(payload(&s, "connectivity", 2), i32s(&[0, 1, 2, 2, 1, 0, 3]));
+        assert_eq!(payload(&s, "offsets", 2), i32s(&[3, 7]));
     }
 }

@@ -65,6 +65,19 @@ impl W<'_> {
         self.u64(v.len() as u64);
         v.iter().for_each(|&x| self.u32(x));
     }
+    /// Law states as `vf` of their packed words, `WORDS` each, one state at a time.
+    fn states<S: ContactState>(&mut self, states: &[S]) {
+        self.u64((states.len() * S::WORDS) as u64);
+        let mut words = Vec::with_capacity(S::WORDS);
+        for s in states {
+            words.clear();
+            s.pack(&mut words);
+            if words.len() != S::WORDS && self.err.is_none() {
+                self.err = Some(std::io::Error::other(format!("a contact state packed {} words, not {}", words.len(), S::WORDS)));
+            }
+            words.iter().for_each(|&x| self.f64(x));
+        }
+    }
     fn schedule(&mut self, s: &Schedule) {
         self.u64(s.points.len() as u64);
         for &(t, y) in &s.points {
@@ -203,23 +216,26 @@ fn write_payload<L: ContactLaw>(w: &World<L>, extra: &str, out: &mut dyn Write) 
     o.u64(w.lost_states);
     // contacts
     let c = &w.contacts;
-    o.vu32(&c.pairs.iter().flat_map(|p| [p[0], p[1]]).collect::<Vec<_>>());
-    let mut words = Vec::with_capacity(c.state.len() * L::State::WORDS);
-    c.state.iter().for_each(|s| s.pack(&mut words));
-    o.vf(&words);
+    // every per-pair array goes out as it is encoded, never copied whole (the same bytes as
+    // `vu32`/`vf` of the flattened arrays: the checkpoint's peak memory was these copies)
+    o.u64(2 * c.pairs.len() as u64);
+    c.pairs.iter().for_each(|p| {
+        o.u32(p[0]);
+        o.u32(p[1]);
+    });
+    o.states(&c.state);
     o.u64(c.out.len() as u64);
     for po in &c.out {
         o.v3(po.f);
         o.v3(po.c);
         o.f64(po.h);
     }
-    o.vu32(&c.live.iter().map(|&l| l as u32).collect::<Vec<_>>());
+    o.u64(c.live.len() as u64);
+    c.live.iter().for_each(|&l| o.u32(l as u32));
     o.vu32(&c.first);
     o.vu32(&c.second_off);
     o.vu32(&c.second);
-    let mut words = Vec::with_capacity(w.wall_state.len() * L::State::WORDS);
-    w.wall_state.iter().for_each(|s| s.pack(&mut words));
-    o.vf(&words);
+    o.states(&w.wall_state);
     o.u64(w.wall_out.len() as u64);
     for wo in &w.wall_out {
         o.v3(wo.bottom);

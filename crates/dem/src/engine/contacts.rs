@@ -50,7 +50,7 @@ impl<S: ContactState> ContactStore<S> {
 
     /// The states worth keeping, renumbered with `new_of_old` (None: unchanged), sorted by key.
     pub fn carry(&self, new_of_old: Option<&[u32]>) -> Vec<([u32; 2], S)> {
-        let mut c: Vec<([u32; 2], S)> = Vec::new();
+        let mut c: Vec<([u32; 2], S)> = Vec::with_capacity(self.state.iter().filter(|s| !s.is_fresh()).count());
         for (k, s) in self.state.iter().enumerate() {
             if s.is_fresh() {
                 continue;
@@ -73,6 +73,9 @@ impl<S: ContactState> ContactStore<S> {
     pub fn install(&mut self, n: usize, pairs: Vec<[u32; 2]>, carry: &[([u32; 2], S)]) -> usize {
         debug_assert!(pairs.windows(2).all(|w| (w[0][0], w[0][1]) < (w[1][0], w[1][1])));
         let key = |p: &[u32; 2]| ((p[0] as u64) << 32) | p[1] as u64;
+        // the old list's arrays go first (the carried states are a copy): a large run's peak
+        // memory is set at the rebuilds, and the old and new lists together were most of it
+        *self = ContactStore { first: Vec::new(), second_off: Vec::new(), ..ContactStore::default() };
         let mut state = vec![S::default(); pairs.len()];
         let (mut a, mut lost) = (0usize, 0usize);
         for (k, p) in pairs.iter().enumerate() {

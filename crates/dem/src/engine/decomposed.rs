@@ -744,6 +744,6 @@ impl<L: ContactLaw> World<L> {
         self.lost_states += self.install_keyed(states) as u64;
         self.wall_state = wall_state;
         self.wall_out = wall_out;
-        self.ref_pos = self.particles.pos.clone();
+        self.ref_pos.clone_from(&self.particles.pos);
     }
 }

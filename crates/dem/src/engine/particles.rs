@@ -58,6 +58,22 @@ impl Particles {
         self.pos.is_empty()
     }
 
+    /// Frees the arrays' spare capacity (a set built by `push` holds up to twice its spheres).
+    pub fn shrink_to_fit(&mut self) {
+        self.pos.shrink_to_fit();
+        self.vel.shrink_to_fit();
+        self.omega.shrink_to_fit();
+        self.radius.shrink_to_fit();
+        self.mass.shrink_to_fit();
+        self.inv_mass.shrink_to_fit();
+        self.inertia.shrink_to_fit();
+        self.inv_inertia.shrink_to_fit();
+        self.force.shrink_to_fit();
+        self.torque.shrink_to_fit();
+        self.material.shrink_to_fit();
+        self.id.shrink_to_fit();
+    }
+
     /// Adds a sphere at rest of radius `radius` and material density `density` (kg/m³).
     pub fn push(&mut self, pos: DVec3, radius: f64, density: f64, material: u16) -> usize {
         let m = density * 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3);
@@ -114,8 +130,21 @@ impl Particles {
 
     /// Reorders every array so that new index k holds old particle `order[k]`.
     pub fn permute(&mut self, order: &[u32]) {
-        let take: Vec<usize> = order.iter().map(|&o| o as usize).collect();
-        *self = self.select(&take);
+        // in place: a large run's peak memory is set at the rebuilds, and a second particle
+        // set (180 B per sphere) was part of it
+        let mut seen = Vec::new();
+        permute_in_place(&mut self.pos, 1, order, &mut seen);
+        permute_in_place(&mut self.vel, 1, order, &mut seen);
+        permute_in_place(&mut self.omega, 1, order, &mut seen);
+        permute_in_place(&mut self.radius, 1, order, &mut seen);
+        permute_in_place(&mut self.mass, 1, order, &mut seen);
+        permute_in_place(&mut self.inv_mass, 1, order, &mut seen);
+        permute_in_place(&mut self.inertia, 1, order, &mut seen);
+        permute_in_place(&mut self.inv_inertia, 1, order, &mut seen);
+        permute_in_place(&mut self.force, 1, order, &mut seen);
+        permute_in_place(&mut self.torque, 1, order, &mut seen);
+        permute_in_place(&mut self.material, 1, order, &mut seen);
+        permute_in_place(&mut self.id, 1, order, &mut seen);
     }
 
     /// The spheres `take` (indices, in that order) as a particle set of their own.
@@ -136,6 +165,63 @@ impl Particles {
             torque: s(&self.torque, take),
             material: s(&self.material, take),
             id: s(&self.id, take),
+        }
+    }
+}
+
+/// Reorders `v`, in records of `stride` elements, so that record k becomes the old record
+/// `order[k]` (a permutation), in place by following its cycles; `seen` is scratch (one byte per
+/// record, reused across calls).
+pub(crate) fn permute_in_place<T: Copy>(v: &mut [T], stride: usize, order: &[u32], seen: &mut Vec<bool>) {
+    let n = order.len();
+    assert_eq!(v.len(), n * stride, "permute_in_place: {} elements for {n} records of {stride}", v.len());
+    seen.clear();
+    seen.resize(n, false);
+    let mut held: Vec<T> = Vec::with_capacity(stride);
+    for start in 0..n {
+        if seen[start] || order[start] as usize == start {
+            continue;
+        }
+        held.clear();
+        held.extend_from_slice(&v[start * stride..(start + 1) * stride]);
+        let mut k = start;
+        loop {
+            seen[k] = true;
+            let from = order[k] as usize;
+            if from == start {
+                v[k * stride..(k + 1) * stride].copy_from_slice(&held);
+                break;
+            }
+            v.copy_within(from * stride..(from + 1) * stride, k * stride);
+            k = from;
+        }
+    }
+}
+
+#[cfg(test)]
+mod permute_tests {
+    use super::permute_in_place;
+
+    /// The in-place reorder equals the gather new[k] = old[order[k]] for records of 1 and 3
+    /// elements, on permutations with fixed points, long cycles and transpositions.
+    #[test]
+    fn in_place_permutation_equals_the_gather() {
+        let mut seen = Vec::new();
+        let mut state = 12345u64;
+        for n in [0usize, 1, 2, 7, 100, 1000] {
+            // a seeded Fisher-Yates shuffle, then a few records pinned as fixed points
+            let mut order: Vec<u32> = (0..n as u32).collect();
+            for i in (1..n).rev() {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                order.swap(i, (state >> 33) as usize % (i + 1));
+            }
+            for stride in [1usize, 3] {
+                let old: Vec<u64> = (0..(n * stride) as u64).map(|x| x * 31 + 7).collect();
+                let gathered: Vec<u64> = order.iter().flat_map(|&o| old[o as usize * stride..(o as usize + 1) * stride].to_vec()).collect();
+                let mut v = old.clone();
+                permute_in_place(&mut v, stride, &order, &mut seen);
+                assert_eq!(v, gathered, "n {n}, stride {stride}");
+            }
         }
     }
 }

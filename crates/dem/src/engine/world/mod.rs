@@ -134,6 +134,8 @@ impl<L: ContactLaw> World<L> {
     pub fn new(particles: Particles, die: Die, law: L, params: WorldParams) -> Self {
         assert!(params.mass_scale.is_finite() && params.mass_scale > 0.0, "mass_scale must be positive");
         let mut particles = particles;
+        // the arrays are permuted in place at every rebuild: their capacity is the run's
+        particles.shrink_to_fit();
         if params.mass_scale != 1.0 {
             particles.scale_mass(params.mass_scale);
         }

@@ -1,12 +1,24 @@
 //! The neighbour-list rebuild: particles sorted by cell (longest axis slowest), the Verlet pair
 //! list from the 27 neighbouring cells, and the contact states merged into it.
 
-use super::{WallOut, World};
+use super::World;
 use crate::engine::cell::{minimum_image, wrap};
+use crate::engine::particles::permute_in_place;
 use crate::engine::walls::N_WALLS;
 use crate::laws::ContactLaw;
 use glam::DVec3;
 use std::time::Instant;
+
+/// The new list's first capacity: the old list's length and a quarter (lists grow slowly
+/// between builds; growing past it doubles the array, and the old list is still alive then),
+/// or 8 pairs per particle for the first list. The list is shrunk to its pairs afterwards.
+fn list_capacity(old: usize, n: usize) -> usize {
+    if old > 0 {
+        old + old / 4 + 16
+    } else {
+        8 * n
+    }
+}
 
 /// Contact states carried across a rebuild, keyed by their (new) particle pair.
 type CarriedStates<S> = Vec<([u32; 2], S)>;
@@ -73,7 +85,7 @@ impl<L: ContactLaw> World<L> {
         // pairs from the 27 neighbouring cells, in increasing cell (hence particle) index
         let pos = &self.particles.pos;
         let rad = &self.particles.radius;
-        let mut pairs: Vec<[u32; 2]> = Vec::with_capacity(self.contacts.pairs.len().max(8 * n));
+        let mut pairs: Vec<[u32; 2]> = Vec::with_capacity(list_capacity(self.contacts.pairs.len(), n));
         for i in 0..n {
             let (c0, c1, c2) = coords(pos[i]);
             let (xi, ri) = (pos[i], rad[i]);
@@ -91,8 +103,10 @@ impl<L: ContactLaw> World<L> {
                 }
             }
         }
+        // the list keeps its capacity for the run: no slack beyond its pairs
+        pairs.shrink_to_fit();
         self.lost_states += self.contacts.install(n, pairs, &carry) as u64;
-        self.ref_pos = self.particles.pos.clone();
+        self.ref_pos.clone_from(&self.particles.pos);
         self.times.neighbour += t0.elapsed();
     }
 
@@ -124,11 +138,9 @@ impl<L: ContactLaw> World<L> {
             }
             let carry = self.contacts.carry(Some(&new_of_old));
             self.particles.permute(&order);
-            let ws: Vec<L::State> =
-                order.iter().flat_map(|&o| (0..N_WALLS).map(move |w| (o as usize) * N_WALLS + w)).map(|k| self.wall_state[k]).collect();
-            self.wall_state = ws;
-            let wo: Vec<WallOut> = order.iter().map(|&o| self.wall_out[o as usize]).collect();
-            self.wall_out = wo;
+            let mut seen = Vec::new();
+            permute_in_place(&mut self.wall_state, N_WALLS, &order, &mut seen);
+            permute_in_place(&mut self.wall_out, 1, &order, &mut seen);
             carry
         };
         (start, carry)
@@ -185,7 +197,7 @@ impl<L: ContactLaw> World<L> {
         let pos = &self.particles.pos;
         let rad = &self.particles.radius;
         let inv = l.recip();
-        let mut pairs: Vec<[u32; 2]> = Vec::with_capacity(self.contacts.pairs.len().max(8 * n));
+        let mut pairs: Vec<[u32; 2]> = Vec::with_capacity(list_capacity(self.contacts.pairs.len(), n));
         let mut js: Vec<u32> = Vec::new();
         for i in 0..n {
             let [c0, c1, c2] = coords(pos[i]);
@@ -207,8 +219,10 @@ impl<L: ContactLaw> World<L> {
             js.sort_unstable();
             pairs.extend(js.iter().map(|&j| [i as u32, j]));
         }
+        // the list keeps its capacity for the run: no slack beyond its pairs
+        pairs.shrink_to_fit();
         self.lost_states += self.contacts.install(n, pairs, &carry) as u64;
-        self.ref_pos = self.particles.pos.clone();
+        self.ref_pos.clone_from(&self.particles.pos);
         self.branch = vec![DVec3::ZERO; self.contacts.len()];
     }
 }
