@@ -22,6 +22,20 @@ pub fn check_count(n: usize) -> Result<(), String> {
     Ok(())
 }
 
+/// Runs `$body` with `$v` bound to each per-sphere array of `$p` in turn (`&mut Vec<_>`): the
+/// one list of the arrays for the operations that treat them all alike.
+macro_rules! for_each_array {
+    ($p:expr, $v:ident => $body:expr) => {
+        for_each_array!(@ $p, $v => $body; pos vel omega radius mass inv_mass inertia inv_inertia force torque material id)
+    };
+    (@ $p:expr, $v:ident => $body:expr; $($f:ident)*) => {{
+        $({
+            let $v = &mut $p.$f;
+            $body;
+        })*
+    }};
+}
+
 /// Spheres as flat arrays. All vectors have the same length.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Particles {
@@ -60,18 +74,7 @@ impl Particles {
 
     /// Frees the arrays' spare capacity (a set built by `push` holds up to twice its spheres).
     pub fn shrink_to_fit(&mut self) {
-        self.pos.shrink_to_fit();
-        self.vel.shrink_to_fit();
-        self.omega.shrink_to_fit();
-        self.radius.shrink_to_fit();
-        self.mass.shrink_to_fit();
-        self.inv_mass.shrink_to_fit();
-        self.inertia.shrink_to_fit();
-        self.inv_inertia.shrink_to_fit();
-        self.force.shrink_to_fit();
-        self.torque.shrink_to_fit();
-        self.material.shrink_to_fit();
-        self.id.shrink_to_fit();
+        for_each_array!(self, v => v.shrink_to_fit());
     }
 
     /// Adds a sphere at rest of radius `radius` and material density `density` (kg/m³).
@@ -133,18 +136,7 @@ impl Particles {
         // in place: a large run's peak memory is set at the rebuilds, and a second particle
         // set (180 B per sphere) was part of it
         let mut seen = Vec::new();
-        permute_in_place(&mut self.pos, 1, order, &mut seen);
-        permute_in_place(&mut self.vel, 1, order, &mut seen);
-        permute_in_place(&mut self.omega, 1, order, &mut seen);
-        permute_in_place(&mut self.radius, 1, order, &mut seen);
-        permute_in_place(&mut self.mass, 1, order, &mut seen);
-        permute_in_place(&mut self.inv_mass, 1, order, &mut seen);
-        permute_in_place(&mut self.inertia, 1, order, &mut seen);
-        permute_in_place(&mut self.inv_inertia, 1, order, &mut seen);
-        permute_in_place(&mut self.force, 1, order, &mut seen);
-        permute_in_place(&mut self.torque, 1, order, &mut seen);
-        permute_in_place(&mut self.material, 1, order, &mut seen);
-        permute_in_place(&mut self.id, 1, order, &mut seen);
+        for_each_array!(self, v => permute_in_place(v, 1, order, &mut seen));
     }
 
     /// The spheres `take` (indices, in that order) as a particle set of their own.
