@@ -38,16 +38,20 @@ impl Stage for Sintering {
         let law = card.gb_diffusion.law();
         s.law.params.material.gb_diffusion = law;
         let sum = env.pool.install(|| hot_press::run(&s, &mut |m: &str| (env.say)(&format!("  {m}"))))?;
+        let mut text = format!(
+            "sintering with D0b = {:.3e} m²/s, Q = {:.1} kJ/mol: ρ {:.4} at the start of the hold, {:.4} after {:.0} min (wall {:.1} s)\n",
+            law.d0_m2_s,
+            law.q_kj_mol(),
+            sum.relative_density_hold_start,
+            sum.relative_density_end_of_hold,
+            (sum.hold_end_s - sum.hold_start_s) / 60.0,
+            sum.wall_s
+        );
+        for w in &sum.warnings {
+            text.push_str(&format!("  warning: {w}\n"));
+        }
         Ok(SinteringOut {
-            text: format!(
-                "sintering with D0b = {:.3e} m²/s, Q = {:.1} kJ/mol: ρ {:.4} at the start of the hold, {:.4} after {:.0} min (wall {:.1} s)\n",
-                law.d0_m2_s,
-                law.q_kj_mol(),
-                sum.relative_density_hold_start,
-                sum.relative_density_end_of_hold,
-                (sum.hold_end_s - sum.hold_start_s) / 60.0,
-                sum.wall_s
-            ),
+            text,
             summary: sum,
             figures: vec![FigureRef::new("Densification with the atomistic diffusivity (before calibration)", "density.png")],
         })

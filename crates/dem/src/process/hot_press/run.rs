@@ -331,6 +331,21 @@ const CHECK_EVERY_S: f64 = 5.0;
 const KINETIC_UP: f64 = 0.15;
 
 /// The cycle's row interval and the steps at the start and the end of the hold.
+/// The warning of a cycle whose relative density (the rows' and the final one at `end_s`) went
+/// past 1: the spheres' overlap lenses then count twice in the solid volume, and the two-sphere
+/// law has no final stage of sintering, so a curve past full density is outside the model.
+fn past_full_density(t: &Table, end_s: f64, last: f64) -> Option<String> {
+    let (time, rho) = (t.column("time_s").unwrap_or_default(), t.column("relative_density").unwrap_or_default());
+    let mut rows = time.iter().copied().zip(rho.iter().copied()).chain([(end_s, last)]);
+    let (t1, _) = rows.clone().find(|&(_, r)| r > 1.0)?;
+    let max = rows.by_ref().map(|(_, r)| r).fold(f64::MIN, f64::max);
+    Some(format!(
+        "the relative density went past 1 at t = {t1:.0} s (at most {max:.4}): past full density the spheres' overlaps count \
+         twice and the two-sphere sintering law has no final stage, so that part of the curve is outside the model \
+         (a slower D_gb, a lower temperature or a shorter hold keeps the run below it)"
+    ))
+}
+
 fn cycle_steps(s: &SinterSetup) -> (u64, (u64, u64)) {
     (interval_steps(s, s.csv_every_s), ((s.hold.0 / s.dt).round() as u64, (s.hold.1 / s.dt).round() as u64))
 }
@@ -688,6 +703,12 @@ fn cycle(
     let hold = checks.at_hold_start.unwrap_or(last.measure);
     let hold_end = checks.at_hold_end.unwrap_or(last.measure);
     let wall = stage_wall.settle_s + stage_wall.press_s + stage_wall.heating_s + stage_wall.hold_s + stage_wall.cooling_s;
+    let mut warnings: Vec<String> =
+        crate::process::press::pressure_shortfall(s.press.target_pressure, green.axial_stress_pa).into_iter().collect();
+    if let Some(m) = past_full_density(&rows.table, s.duration, last.measure.relative_density) {
+        progress(&format!("warning: {m}"));
+        warnings.push(m);
+    }
     let pm = s.law.params.material.gb_diffusion;
     let summary = SinterSummary {
         title: s.press.title.clone(),
@@ -733,7 +754,7 @@ fn cycle(
         density_profile_radial_bulk: profiles.radial_bulk,
         density_profile_axial_bulk: profiles.axial_bulk,
         wall_layer_m: profiles.wall_layer_m,
-        warnings: crate::process::press::pressure_shortfall(s.press.target_pressure, green.axial_stress_pa).into_iter().collect(),
+        warnings,
         out_dir: dir.clone(),
         csv,
         press_csv,
@@ -756,5 +777,31 @@ fn shift_schedule(c: &mut PunchControl, t0: f64) {
             }
         }
         PunchControl::Velocity { .. } => {}
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::past_full_density;
+    use sinterscale_core::io::Table;
+
+    fn rows(rho: &[f64]) -> Table {
+        let mut t = Table::new(["time_s", "relative_density"]);
+        for (k, &r) in rho.iter().enumerate() {
+            t.push(vec![60.0 * k as f64, r]);
+        }
+        t
+    }
+
+    /// The warning names the first row past 1 and the largest ρ, the final state included; a
+    /// cycle that stays below 1 (even at 0.9999) gets none.
+    #[test]
+    fn past_full_density_names_when_and_how_far() {
+        assert_eq!(past_full_density(&rows(&[0.6, 0.9, 0.9999]), 200.0, 0.9999), None);
+        let w = past_full_density(&rows(&[0.6, 0.99, 1.002, 1.004, 0.999]), 300.0, 1.001).unwrap();
+        assert!(w.contains("at t = 120 s") && w.contains("at most 1.0040"), "{w}");
+        // only the final state past 1: its time is the cycle's end
+        let w = past_full_density(&rows(&[0.6, 0.99]), 300.0, 1.003).unwrap();
+        assert!(w.contains("at t = 300 s") && w.contains("at most 1.0030"), "{w}");
     }
 }
