@@ -325,6 +325,8 @@ pub(super) fn analyse(
         wall_s: 0.0,
         md: cfg.md.clone(),
         analysis: cfg.analysis.clone(),
+        bicrystal: boundary_z.is_some().then(|| cfg.bicrystal.clone()),
+        bulk: boundary_z.is_none().then(|| cfg.bulk.clone()),
         engine: None,
     })
 }

@@ -65,7 +65,7 @@ pub struct MdConfig {
     pub checkpoints: usize,
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BicrystalConfig {
     #[serde(default = "d_thick")]
@@ -89,7 +89,7 @@ pub struct BicrystalConfig {
     pub gb_vacancies: usize,
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BulkConfig {
     #[serde(default = "d_cells")]

@@ -321,6 +321,20 @@ pub fn run_study_spread(
                         dir.display()
                     )));
                 }
+                let other = |what: &str| {
+                    MdError::Invalid(format!(
+                        "{} was made with other {what} settings than {}; delete {} or change `output`",
+                        done.display(),
+                        file.display(),
+                        dir.display()
+                    ))
+                };
+                if r.bicrystal.as_ref().is_some_and(|b| *b != cfg.bicrystal) {
+                    return Err(other("[bicrystal]"));
+                }
+                if r.bulk.as_ref().is_some_and(|b| *b != cfg.bulk) {
+                    return Err(other("[bulk]"));
+                }
                 if r.analysis == cfg.analysis {
                     progress(&format!("{name} {t} K: finished earlier, reusing {}", done.display()));
                     made.push((j, r));
@@ -514,6 +528,16 @@ window_ps = [0.05, 0.2]
         if let Some(row) = card.md_gb_diffusion.iter().find(|r| r.d0.source == SourceKind::Md) {
             assert!((row.q.value - fit.q_kj_mol).abs() < 1e-9 * fit.q_kj_mol.abs(), "{} vs {}", row.q.value, fit.q_kj_mol);
         }
+        // Another cell is refused, not reused: first by the cached structure, then, with the
+        // structure gone, by each finished run (which recorded the [bicrystal] it was made with).
+        let other = text.replace("grain_thickness_a = 8", "grain_thickness_a = 9");
+        assert_ne!(other, text);
+        write(&b, "study.toml", &other);
+        let e = run_file(&fb, &mut |_| {}).unwrap_err().to_string();
+        assert!(e.contains("structures") && e.contains("[bicrystal]"), "{e}");
+        std::fs::remove_dir_all(b.join("out/structures")).unwrap();
+        let e = run_file(&fb, &mut |_| {}).unwrap_err().to_string();
+        assert!(e.contains("result.json") && e.contains("other [bicrystal] settings"), "{e}");
     }
 
     /// The outputs of the study in `dir`, minus its wall times and its own path: the table, the

@@ -91,6 +91,13 @@ pub struct RunResult {
     /// stored frames; a changed `[md]` is refused).
     pub md: MdConfig,
     pub analysis: AnalysisConfig,
+    /// The cell's settings (`[bicrystal]` for a boundary, `[bulk]` for the bulk block): a
+    /// finished run made with others is refused, not reused (absent in results of before
+    /// 2026-12-24, which are taken as they are).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bicrystal: Option<super::config::BicrystalConfig>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bulk: Option<super::config::BulkConfig>,
     /// The engine that ran the MD when not sinterscale's own (`lammps (CMD)`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub engine: Option<String>,
@@ -116,6 +123,10 @@ pub struct GbInfo {
     pub orientation_a: [[i64; 3]; 3],
     pub orientation_b: [[i64; 3]; 3],
     pub scan: Vec<ScanRow>,
+    /// The `[bicrystal]` settings it was made with (a cached structure made with others is
+    /// refused, not reused; absent in caches of before 2026-12-24).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub made_with: Option<super::config::BicrystalConfig>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -36,6 +36,13 @@ pub(super) fn structure(
     let (ck, js) = (stem.with_extension("ckpt"), stem.with_extension("json"));
     if let (Ok(text), true) = (std::fs::read_to_string(&js), ck.exists()) {
         if let Ok(info) = serde_json::from_str::<GbInfo>(&text) {
+            if info.made_with.as_ref().is_some_and(|m| *m != cfg.bicrystal) || info.a0_a != a0 {
+                return Err(MdError::Invalid(format!(
+                    "{}: this relaxed {boundary} was made with other [bicrystal] settings or another potential than the \
+                     study's; delete it (and the runs made from it), or change `output`",
+                    js.display()
+                )));
+            }
             let md = read_checkpoint(&ck, eam.clone())?;
             progress(&format!("{boundary}: relaxed structure reused from {}", js.display()));
             return Ok((md.sys, info));
@@ -99,6 +106,7 @@ pub(super) fn structure(
         orientation_a: [g.cell.a.x, g.cell.a.y, g.cell.a.z],
         orientation_b: [g.cell.b.x, g.cell.b.y, g.cell.b.z],
         scan: g.scan.iter().map(ScanRow::from).collect(),
+        made_with: Some(cfg.bicrystal.clone()),
     };
     let md = Md::new(sys, eam.clone(), cfg.md.skin_a)?;
     write_checkpoint(&ck, &md, ConfigHash::of_value(&(boundary, &cfg.bicrystal, cfg.md.seed, cfg.md.skin_a)))?;
