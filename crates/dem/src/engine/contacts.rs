@@ -75,7 +75,7 @@ impl<S: ContactState> ContactStore<S> {
         let key = |p: &[u32; 2]| ((p[0] as u64) << 32) | p[1] as u64;
         // the old list's arrays go first (the carried states are a copy): a large run's peak
         // memory is set at the rebuilds, and the old and new lists together were most of it
-        *self = ContactStore { first: Vec::new(), second_off: Vec::new(), ..ContactStore::default() };
+        *self = ContactStore::default();
         let mut state = vec![S::default(); pairs.len()];
         let (mut a, mut lost) = (0usize, 0usize);
         for (k, p) in pairs.iter().enumerate() {

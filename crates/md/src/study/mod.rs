@@ -313,27 +313,20 @@ pub fn run_study_spread(
             let dir = dir_of(s, t);
             let done = dir.join("result.json");
             if let Some(r) = finished(s, t) {
-                if r.md != cfg.md {
+                // a run is reused only with the settings it was made with (the cell's are absent
+                // from results written before 2026-12-24)
+                let changed = [
+                    ("[md]", r.md != cfg.md),
+                    ("[bicrystal]", r.bicrystal.as_ref().is_some_and(|b| *b != cfg.bicrystal)),
+                    ("[bulk]", r.bulk.as_ref().is_some_and(|b| *b != cfg.bulk)),
+                ];
+                if let Some((what, _)) = changed.iter().find(|c| c.1) {
                     return Err(MdError::Invalid(format!(
-                        "{} was made with other [md] settings than {}; delete {} or change `output`",
-                        done.display(),
-                        file.display(),
-                        dir.display()
-                    )));
-                }
-                let other = |what: &str| {
-                    MdError::Invalid(format!(
                         "{} was made with other {what} settings than {}; delete {} or change `output`",
                         done.display(),
                         file.display(),
                         dir.display()
-                    ))
-                };
-                if r.bicrystal.as_ref().is_some_and(|b| *b != cfg.bicrystal) {
-                    return Err(other("[bicrystal]"));
-                }
-                if r.bulk.as_ref().is_some_and(|b| *b != cfg.bulk) {
-                    return Err(other("[bulk]"));
+                    )));
                 }
                 if r.analysis == cfg.analysis {
                     progress(&format!("{name} {t} K: finished earlier, reusing {}", done.display()));
