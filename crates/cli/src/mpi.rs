@@ -104,6 +104,24 @@ fn alltoallv(world: &SimpleCommunicator, out: Vec<Vec<f64>>, send_counts: Vec<Co
     recv_displs.iter().zip(&recv_counts).map(|(&d, &c)| recv[d as usize..(d + c) as usize].to_vec()).collect()
 }
 
+/// Open MPI's shared-memory transport sends a message of up to its eager limit (4 KiB by
+/// default) by copying it through a shared buffer, and a larger one by a rendezvous and a
+/// single-copy system call. A decomposed DEM run's forward message each step (9 words per
+/// ghost: 2–50 kB for 10³–10⁴ spheres per rank) is over the default: in the 2-rank LIGGGHTS
+/// benchmark (1,900 spheres, 8.8 kB each way) an exchange took 3.7 µs, against 0.6 µs with a
+/// 64 KiB limit (a ping of MPI_Alltoallv, 10⁵ calls), and the ranks' time in the exchanges fell
+/// from 1.1–1.3 s to 0.7 s of a 9 s run (docs/mpi.md). So the limit is raised to 64 KiB before
+/// MPI starts, unless the user set it (in the environment or by `mpirun --mca`, which exports it
+/// the same way). Open MPI 4 names the transport `vader`, 5 `sm`; MPICH reads neither.
+fn shared_memory_eager_limit() {
+    for var in ["OMPI_MCA_btl_vader_eager_limit", "OMPI_MCA_btl_sm_eager_limit"] {
+        if std::env::var_os(var).is_none() {
+            // before MPI and before any thread: nothing else reads the environment yet
+            std::env::set_var(var, "65536");
+        }
+    }
+}
+
 /// MPI for the life of the process: finalised when dropped (at the end of `main`).
 pub struct Session {
     _universe: mpi::environment::Universe,
@@ -112,6 +130,7 @@ pub struct Session {
 /// Initialises MPI (under `mpirun`, or as a singleton of one rank), installs its ranks for the
 /// studies, and makes a panic on any rank abort the job.
 pub fn start() -> Result<Session> {
+    shared_memory_eager_limit();
     let Some((universe, level)) = mpi::initialize_with_threading(mpi::Threading::Serialized) else {
         bail!("MPI was initialised already");
     };

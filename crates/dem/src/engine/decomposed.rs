@@ -534,6 +534,10 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         self.index(ranks);
         self.drop_ghost_pairs();
         self.blind_ghosts();
+        if self.w.cell.is_none() {
+            // the die's particle stage skips the ghosts: the forward message replaces their motion
+            self.w.ghosts = self.owned.iter().map(|&o| !o).collect();
+        }
         let (p, c) = (&self.w.particles, &self.w.contacts);
         self.counted = c
             .pairs

@@ -333,6 +333,9 @@ pub(super) struct ParticleJob<L: ContactLaw> {
     pub(super) wall_state: Shared<L::State>,
     pub(super) wall_out: Shared<WallOut>,
     pub(super) ref_pos: Shared<DVec3>,
+    /// `World::ghosts`: skipped in a die when not empty (a periodic world's ghosts still add the
+    /// virial of the pairs they are first member of, which the rank counts).
+    pub(super) ghosts: Shared<bool>,
     /// Some in a periodic world: no walls; the virial Σ sym(d ⊗ f) of the pairs each particle is
     /// first member of, summed per block of `PUNCH_BLOCK` particles into `stress_blocks`.
     pub(super) cell: Option<(CellView, Shared<[f64; 6]>)>,
@@ -375,7 +378,16 @@ impl<L: ContactLaw> ParticleJob<L> {
         let end = r.end;
         let mut psum = 0.0;
         let mut vsum = [0.0f64; 6];
+        let ghosts = if PERIODIC { &[][..] } else { self.ghosts.slice() };
         for i in r {
+            if !ghosts.is_empty() && *ghosts.get_unchecked(i) {
+                // a ghost adds nothing to the punch's partial sum; the block's sum is still due
+                if (i + 1) % PUNCH_BLOCK == 0 || i + 1 == end {
+                    *pblocks.at(i / PUNCH_BLOCK) = psum;
+                    psum = 0.0;
+                }
+                continue;
+            }
             let ri = *rad.get_unchecked(i);
             let mi = *mass.get_unchecked(i);
             // two independent chains (pairs as first, pairs as second member), each in

@@ -72,6 +72,32 @@ impl StageTimes {
             "exchange_s": self.exchange.as_secs_f64(),
         })
     }
+
+    /// Every rank's stage times (collective), in rank order, as [`StageTimes::as_json`]: where a
+    /// decomposed run's time goes on each rank (a rank that waits long in `exchange_s` while
+    /// another does not is the lighter of the two). Empty on one rank.
+    pub fn by_rank(&self, ranks: &dyn sinterscale_core::ranks::Ranks) -> Vec<serde_json::Value> {
+        if ranks.size() <= 1 {
+            return Vec::new();
+        }
+        let mine = [self.integrate, self.punch, self.neighbour, self.pairs, self.particles, self.exchange].map(|d| d.as_secs_f64());
+        let secs = |v: f64| Duration::from_secs_f64(v.max(0.0));
+        ranks
+            .gather_all(&mine)
+            .iter()
+            .map(|m| {
+                let t = StageTimes {
+                    integrate: secs(m[0]),
+                    punch: secs(m[1]),
+                    neighbour: secs(m[2]),
+                    pairs: secs(m[3]),
+                    particles: secs(m[4]),
+                    exchange: secs(m[5]),
+                };
+                t.as_json()
+            })
+            .collect()
+    }
 }
 
 /// Run-time parameters of the world.
@@ -117,6 +143,11 @@ pub struct World<L: ContactLaw> {
     /// partial sums per block of `PUNCH_BLOCK` particles (xx, yy, zz, xy, xz, yz).
     branch: Vec<DVec3>,
     stress_blocks: Vec<[f64; 6]>,
+    /// By particle, in a die: a rank world's ghost, whose motion its owner sends each step
+    /// (`engine::decomposed`), so that the particle stage skips it (its sums, wall contacts and
+    /// kicks would be overwritten unread). Empty: every particle is integrated. Cleared at every
+    /// rebuild (which reorders the particles); the rank world sets it again.
+    pub(crate) ghosts: Vec<bool>,
     forces_valid: bool,
     needs_rebuild: bool,
 }
@@ -161,6 +192,7 @@ impl<L: ContactLaw> World<L> {
             pair_scratch: PairScratch::new(),
             branch: Vec::new(),
             stress_blocks: Vec::new(),
+            ghosts: Vec::new(),
             eval_only: false,
             forces_valid: false,
             needs_rebuild: true,
@@ -609,6 +641,7 @@ impl<L: ContactLaw> World<L> {
             wall_state: Shared::of(&mut self.wall_state),
             wall_out: Shared::of(&mut self.wall_out),
             ref_pos: Shared::of(&mut self.ref_pos),
+            ghosts: Shared::of(&mut self.ghosts),
             cell,
         }
     }

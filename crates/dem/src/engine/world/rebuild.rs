@@ -30,6 +30,7 @@ impl<L: ContactLaw> World<L> {
         let n = self.particles.len();
         self.needs_rebuild = false;
         self.rebuilds += 1;
+        self.ghosts.clear();
         if n == 0 {
             self.contacts.install(0, Vec::new(), &[]);
             self.ref_pos.clear();

@@ -56,7 +56,11 @@ pub struct PressSummary {
     /// What the run did not reach (e.g. the target pressure), also printed as it ends.
     #[serde(default)]
     pub warnings: Vec<String>,
+    /// Rank 0's stage times (seconds): the process's own on one rank.
     pub stage_times: serde_json::Value,
+    /// Every rank's stage times, in rank order, on several ranks (where the waits are).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub stage_times_by_rank: Vec<serde_json::Value>,
     pub out_dir: PathBuf,
     pub csv: PathBuf,
     pub pvd: PathBuf,
@@ -373,6 +377,7 @@ fn run_from(
         lost_contact_states: w.lost_states,
         warnings,
         stage_times: w.times.as_json(),
+        stage_times_by_rank: w.times.by_rank(ranks),
         out_dir: dir.clone(),
         csv,
         pvd: dir.join("particles.pvd"),
