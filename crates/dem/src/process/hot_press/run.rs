@@ -331,19 +331,31 @@ const CHECK_EVERY_S: f64 = 5.0;
 const KINETIC_UP: f64 = 0.15;
 
 /// The cycle's row interval and the steps at the start and the end of the hold.
-/// The warning of a cycle whose relative density (the rows' and the final one at `end_s`) went
-/// past 1: the spheres' overlap lenses then count twice in the solid volume, and the two-sphere
-/// law has no final stage of sintering, so a curve past full density is outside the model.
-fn past_full_density(t: &Table, end_s: f64, last: f64) -> Option<String> {
-    let (time, rho) = (t.column("time_s").unwrap_or_default(), t.column("relative_density").unwrap_or_default());
-    let mut rows = time.iter().copied().zip(rho.iter().copied()).chain([(end_s, last)]);
-    let (t1, _) = rows.clone().find(|&(_, r)| r > 1.0)?;
-    let max = rows.by_ref().map(|(_, r)| r).fold(f64::MIN, f64::max);
-    Some(format!(
-        "the relative density went past 1 at t = {t1:.0} s (at most {max:.4}): past full density the spheres' overlaps count \
-         twice and the two-sphere sintering law has no final stage, so that part of the curve is outside the model \
-         (a slower D_gb, a lower temperature or a shorter hold keeps the run below it)"
-    ))
+/// The warnings of a cycle whose relative density went past 1, the whole column's
+/// (`relative_density`) and the inner measuring cylinder's (`relative_density_inner`, which the
+/// wall's looser layer does not dilute, so it gets there first), each from the rows and the final
+/// value at `end_s` (`last`: whole, inner): the spheres' overlap lenses then count twice in the
+/// solid volume, and the two-sphere law has no final stage of sintering, so a curve past full
+/// density is outside the model.
+fn past_full_density(t: &Table, end_s: f64, last: [f64; 2]) -> Vec<String> {
+    let time = t.column("time_s").unwrap_or_default();
+    let mut out = Vec::new();
+    for ((column, what), last) in
+        [("relative_density", "the relative density"), ("relative_density_inner", "the inner cylinder's relative density")]
+            .into_iter()
+            .zip(last)
+    {
+        let rho = t.column(column).unwrap_or_default();
+        let mut rows = time.iter().copied().zip(rho.iter().copied()).chain([(end_s, last)]);
+        let Some((t1, _)) = rows.clone().find(|&(_, r)| r > 1.0) else { continue };
+        let max = rows.by_ref().map(|(_, r)| r).filter(|r| r.is_finite()).fold(f64::MIN, f64::max);
+        out.push(format!(
+            "{what} went past 1 at t = {t1:.0} s (at most {max:.4}): past full density the spheres' overlaps count \
+             twice and the two-sphere sintering law has no final stage, so that part of the curve is outside the model \
+             (a slower D_gb, a lower temperature or a shorter hold keeps the run below it)"
+        ));
+    }
+    out
 }
 
 fn cycle_steps(s: &SinterSetup) -> (u64, (u64, u64)) {
@@ -705,7 +717,7 @@ fn cycle(
     let wall = stage_wall.settle_s + stage_wall.press_s + stage_wall.heating_s + stage_wall.hold_s + stage_wall.cooling_s;
     let mut warnings: Vec<String> =
         crate::process::press::pressure_shortfall(s.press.target_pressure, green.axial_stress_pa).into_iter().collect();
-    if let Some(m) = past_full_density(&rows.table, s.duration, last.measure.relative_density) {
+    for m in past_full_density(&rows.table, s.duration, [last.measure.relative_density, last.measure.relative_density_inner]) {
         progress(&format!("warning: {m}"));
         warnings.push(m);
     }
@@ -785,23 +797,37 @@ mod tests {
     use super::past_full_density;
     use sinterscale_core::io::Table;
 
-    fn rows(rho: &[f64]) -> Table {
-        let mut t = Table::new(["time_s", "relative_density"]);
-        for (k, &r) in rho.iter().enumerate() {
-            t.push(vec![60.0 * k as f64, r]);
+    /// Rows every 60 s of the whole column's ρ and the inner cylinder's.
+    fn rows(rho: &[f64], inner: &[f64]) -> Table {
+        let mut t = Table::new(["time_s", "relative_density", "relative_density_inner"]);
+        assert_eq!(rho.len(), inner.len());
+        for (k, (&r, &ri)) in rho.iter().zip(inner).enumerate() {
+            t.push(vec![60.0 * k as f64, r, ri]);
         }
         t
     }
 
     /// The warning names the first row past 1 and the largest ρ, the final state included; a
-    /// cycle that stays below 1 (even at 0.9999) gets none.
+    /// cycle that stays below 1 (even at 0.9999) gets none; the inner cylinder gets its own.
     #[test]
     fn past_full_density_names_when_and_how_far() {
-        assert_eq!(past_full_density(&rows(&[0.6, 0.9, 0.9999]), 200.0, 0.9999), None);
-        let w = past_full_density(&rows(&[0.6, 0.99, 1.002, 1.004, 0.999]), 300.0, 1.001).unwrap();
-        assert!(w.contains("at t = 120 s") && w.contains("at most 1.0040"), "{w}");
+        let below = [0.6, 0.9, 0.9999];
+        assert!(past_full_density(&rows(&below, &below), 200.0, [0.9999; 2]).is_empty());
+        let w = past_full_density(&rows(&[0.6, 0.99, 1.002, 1.004, 0.999], &[0.6, 0.9, 0.95, 0.97, 0.98]), 300.0, [1.001, 0.99]);
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(w[0].starts_with("the relative density") && w[0].contains("at t = 120 s") && w[0].contains("at most 1.0040"), "{w:?}");
         // only the final state past 1: its time is the cycle's end
-        let w = past_full_density(&rows(&[0.6, 0.99]), 300.0, 1.003).unwrap();
-        assert!(w.contains("at t = 300 s") && w.contains("at most 1.0030"), "{w}");
+        let w = past_full_density(&rows(&[0.6, 0.99], &[0.6, 0.99]), 300.0, [1.003, 0.99]);
+        assert!(w.len() == 1 && w[0].contains("at t = 300 s") && w[0].contains("at most 1.0030"), "{w:?}");
+        // the inner cylinder past 1 while the whole column is not (its looser wall layer)
+        let w = past_full_density(&rows(&[0.6, 0.97, 0.98], &[0.65, 1.01, 1.06]), 300.0, [0.99, 1.02]);
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(
+            w[0].starts_with("the inner cylinder's relative density") && w[0].contains("at t = 60 s") && w[0].contains("at most 1.0600"),
+            "{w:?}"
+        );
+        // both: two warnings, the column's first
+        let w = past_full_density(&rows(&[0.6, 1.001], &[1.002, 1.01]), 120.0, [1.0, 1.0]);
+        assert!(w.len() == 2 && w[0].contains("at t = 60 s") && w[1].contains("at t = 0 s"), "{w:?}");
     }
 }
