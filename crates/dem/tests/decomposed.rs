@@ -9,7 +9,7 @@ use common::{add_servo, column};
 use sinterscale_core::ranks::{Local, Ranks};
 use sinterscale_dem::engine::checkpoint;
 use sinterscale_dem::engine::decomposed::{run_spread, SpreadStats};
-use sinterscale_dem::engine::domain::Slabs;
+use sinterscale_dem::engine::domain::Grid;
 use sinterscale_dem::{HertzMindlin, World};
 
 /// The 300-sphere column of tests/domain.rs, settled and pressed towards 30 MPa for 10,000 steps.
@@ -86,7 +86,7 @@ fn all_alike(worlds: &[World<HertzMindlin>]) -> bool {
     })
 }
 
-/// On 2 and 3 ranks the pressed column's step is the whole world's: after one step the forces
+/// On 2, 3 and 4 ranks (slabs, and 2 × 2 bricks) the pressed column's step is the whole world's: after one step the forces
 /// agree to round-off (the pair sums run in another order: measured 2e-15 of the largest force),
 /// after 1,000 steps to 1e-8 (measured 1.3e-10), and the punch (servo-controlled from the force
 /// summed over the ranks) stands where the whole world's does. A granular assembly amplifies
@@ -110,7 +110,7 @@ fn the_ghosts_give_every_rank_the_whole_worlds_step() {
     for (steps, tol) in [(1u64, 1e-12), (1000, 1e-8)] {
         let mut serial = copy(&base);
         serial.run(steps);
-        for size in [2, 3] {
+        for size in [2, 3, 4] {
             let (worlds, stats) = spread(&base, size, 1, steps);
             assert!(all_alike(&worlds), "{size} ranks hold different worlds");
             let w = &worlds[0];
@@ -140,7 +140,9 @@ fn spheres_crossing_a_cut_keep_their_contact_history() {
     let steps = 1000;
     let size = 4;
     let start = settled_evaluated();
-    let cuts = Slabs::even(&start.particles.pos, size);
+    // the engine's grid (this column's 4 ranks: 2 × 2 bricks)
+    let cuts = Grid::even(&start.particles.pos, size);
+    assert_eq!(cuts.dims, vec![2, 2]);
     let mut serial = copy(&start);
     serial.run(steps);
     let (worlds, stats) = spread(&start, size, 1, steps);

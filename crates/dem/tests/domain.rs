@@ -8,7 +8,7 @@
 mod common;
 
 use common::{add_servo, column};
-use sinterscale_dem::engine::domain::{reach, KeyedState, Slabs};
+use sinterscale_dem::engine::domain::{reach, Grid, KeyedState, Slabs};
 use sinterscale_dem::{HertzMindlin, World};
 
 /// A column of 300 spheres (a 60 µm die, about 50 µm tall: cut across its diameter) settled and
@@ -181,4 +181,98 @@ fn a_sphere_that_changes_owner_keeps_its_contact_history() {
     let mut forgetful = base.sub_world(&take, &bare);
     forgetful.compute_forces();
     assert!(worst_difference(&whole, &forgetful, &[mover_id]).1 > 1e-6);
+}
+
+/// `n` centres spread uniformly (a fixed LCG) in a cylinder of radius `rc` and height `h`, with
+/// radii 3.6–4.4 µm.
+fn disc(n: usize, rc: f64, h: f64) -> (Vec<glam::DVec3>, Vec<f64>) {
+    let mut s = 99u64;
+    let mut u = || {
+        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (mut pos, mut rad) = (Vec::new(), Vec::new());
+    while pos.len() < n {
+        let (x, y) = ((2.0 * u() - 1.0) * rc, (2.0 * u() - 1.0) * rc);
+        if x * x + y * y < rc * rc {
+            pos.push(glam::DVec3::new(x, y, u() * h));
+            rad.push(3.6e-6 + 0.8e-6 * u());
+        }
+    }
+    (pos, rad)
+}
+
+/// Every pair of spheres closer than r_i + r_j + `skin` (the pairs a list may hold) has its
+/// second sphere held by the first one's owner (the halo is complete across edges and corners
+/// too); `dist` is the centres' distance (minimum image in a periodic box).
+fn halo_complete(grid: &Grid, pos: &[glam::DVec3], rad: &[f64], skin: f64, dist: impl Fn(glam::DVec3, glam::DVec3) -> f64) -> usize {
+    let r_max = rad.iter().copied().fold(0.0, f64::max);
+    let mut checked = 0;
+    for i in 0..pos.len() {
+        let d = grid.owner(pos[i]);
+        for j in 0..pos.len() {
+            if i != j && dist(pos[i], pos[j]) < rad[i] + rad[j] + skin {
+                assert!(grid.holds(d, r_max + skin, pos[j], rad[j]), "sphere {j} is not held by {d}, the owner of its neighbour {i}");
+                checked += 1;
+            }
+        }
+    }
+    checked
+}
+
+/// The processor grid of a flat compact (the LIGGGHTS benchmark's die: 100 µm radius, 30 µm of
+/// powder): 2 ranks are the two slabs across its diameter that `Slabs` cuts (so a 2-rank run is
+/// unchanged), 4 ranks 2 × 2 bricks (less face between the pieces than 4 slabs: 2 against 3 of
+/// its 200 × 30 µm sections), 8 ranks 4 × 2, a tall column of 4 ranks stays 4 slabs; every rank
+/// owns a quarter (an eighth) of the spheres to 2, and the halo holds every listable pair, those
+/// across an edge or a corner of a brick included.
+#[test]
+fn the_grid_cuts_a_flat_compact_into_bricks_with_a_complete_halo() {
+    let (pos, rad) = disc(2000, 100e-6, 30e-6);
+    let two = Grid::even(&pos, 2);
+    assert_eq!(two.dims, vec![2]);
+    assert_eq!(two.levels[0][0], Slabs::even(&pos, 2));
+    for (ranks, dims) in [(4, vec![2, 2]), (8, vec![4, 2])] {
+        let g = Grid::even(&pos, ranks);
+        assert_eq!(g.dims, dims, "{ranks} ranks");
+        assert!(g.levels.iter().flatten().all(|s| s.axis != 2), "the thin axis is not cut: {g:?}");
+        let mut owned = vec![0usize; ranks];
+        for x in &pos {
+            owned[g.owner(*x)] += 1;
+        }
+        assert!(owned.iter().all(|&c| c.abs_diff(pos.len() / ranks) <= 2), "{ranks} ranks own {owned:?}");
+        let pairs = halo_complete(&g, &pos, &rad, 1.6e-6, |a, b| (a - b).length());
+        assert!(pairs > 1000, "{pairs} pairs checked");
+        // the ghosts of a brick include spheres across its corner (owned by the diagonal brick)
+        if ranks == 4 {
+            let (_, ghosts) = g.members(0, &pos, &rad, rad.iter().copied().fold(0.0, f64::max) + 1.6e-6);
+            assert!(ghosts.iter().any(|&j| g.owner(pos[j]) == 3), "no corner ghost");
+        }
+    }
+    let (tall, _) = disc(2000, 20e-6, 200e-6);
+    assert_eq!(Grid::even(&tall, 4).dims, vec![4]);
+}
+
+/// A periodic box of 100 × 100 × 20 µm on 4 ranks is 2 × 2 bricks across the long edges; the halo
+/// holds every listable pair by the minimum image (across the box's faces, edges and corners),
+/// and after the box strains (every centre and edge scaled) each centre keeps its owner.
+#[test]
+fn the_periodic_grid_wraps_its_halo_and_follows_the_strain() {
+    let l = glam::DVec3::new(100e-6, 100e-6, 20e-6);
+    let (disc_pos, rad) = disc(1500, 1.0, 1.0);
+    // uniform in the box: the disc's points mapped onto [0, l)
+    let pos: Vec<glam::DVec3> =
+        disc_pos.iter().map(|p| glam::DVec3::new((p.x + 1.0) / 2.0 * l.x, (p.y + 1.0) / 2.0 * l.y, p.z * l.z)).collect();
+    let mut g = Grid::even_periodic(&pos, l, 4);
+    assert_eq!(g.dims, vec![2, 2]);
+    let image = |a: glam::DVec3, b: glam::DVec3| {
+        let d = a - b;
+        (d - l * (d / l).round()).length()
+    };
+    let pairs = halo_complete(&g, &pos, &rad, 1.6e-6, image);
+    assert!(pairs > 1000, "{pairs} pairs checked");
+    let owners: Vec<usize> = pos.iter().map(|&x| g.owner(x)).collect();
+    let s = glam::DVec3::new(0.97, 1.02, 1.0);
+    g.fit_box(l * s);
+    assert!(pos.iter().zip(&owners).all(|(&x, &o)| g.owner(x * s) == o), "a strained centre changed owner");
 }

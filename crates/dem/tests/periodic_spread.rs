@@ -105,7 +105,8 @@ fn gaps(a: &Seen, b: &Seen) -> [f64; 4] {
     [dx, df, dl, ds]
 }
 
-/// After one step the forces and the box's stress on 2 and 3 ranks are the whole world's to
+/// After one step the forces and the box's stress on 2, 3 and 4 ranks (4: a grid of 2 × 2 bricks,
+/// its halo wrapped across two faces) are the whole world's to
 /// round-off (the sums run in another order); over a run of 3,000 steps in 30 chunks, with list
 /// rebuilds, migrations, and spheres crossing the box's face along the cut axis (from the last
 /// slab into the first and back), the spheres, the box's edges and its stress stay with the whole
@@ -121,7 +122,10 @@ fn a_periodic_cell_on_several_ranks_is_the_whole_worlds() {
     println!("touching after 1500 steps: {touching}, rho {}", warm.relative_density());
     assert!(touching > 10, "contacts formed");
     let one = spread_run(&warm, 1, 1, 1).remove(0);
-    for size in [2usize, 3] {
+    let lengths = warm.cell.as_ref().unwrap().lengths;
+    let grid = sinterscale_dem::engine::domain::Grid::even_periodic(&warm.particles.pos, lengths, 4);
+    assert_eq!(grid.dims, vec![2, 2], "4 ranks of this box: {grid:?}");
+    for size in [2usize, 3, 4] {
         for (rank, seen) in spread_run(&warm, size, 1, 1).iter().enumerate() {
             let g = gaps(&one, seen);
             println!(
@@ -149,7 +153,7 @@ fn a_periodic_cell_on_several_ranks_is_the_whole_worlds() {
     assert!(control[1] > 0.0 && control[1] < 1e-3, "the control moves, and stays small over this run: {control:?}");
     let rho0 = base.relative_density();
     assert!(whole.density > rho0 + 0.02, "the gas was compressed: ρ {rho0} → {}", whole.density);
-    for size in [2usize, 3] {
+    for size in [2usize, 3, 4] {
         let seen = spread_run(&base, size, chunks, steps);
         for (rank, s) in seen.iter().enumerate() {
             let g = gaps(&whole, s);

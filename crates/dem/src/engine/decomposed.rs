@@ -4,7 +4,7 @@
 //! [`run_spread`] advances a whole world, which every rank holds (the same input read by every
 //! rank), by `nsteps` steps:
 //!
-//! 1. each rank takes its slab's spheres and their ghosts ([`Slabs::members`]) and the contact
+//! 1. each rank takes its slab's spheres and their ghosts ([`Grid::members`]) and the contact
 //!    states among them, and lists its pairs;
 //! 2. each step, as `World::run` steps (the first half-kick and drift of every local sphere at
 //!    the start; a ghost's force is its owner's, so it moves as its owner moves it): the punch
@@ -16,8 +16,8 @@
 //!    velocities and angular velocities, the rank's share of the punch force (summed over the
 //!    ranks in rank order), and whether one of its spheres drifted far enough for a rebuild
 //!    (only owners watch: a ghost's reference position is NaN);
-//! 3. a periodic cell (the RVE's box) is cut along its longest edge, the first and last slabs
-//!    neighbours across the box's face ([`Slabs::even_periodic`]); each rank world holds the whole
+//! 3. a periodic cell (the RVE's box) is cut along its longest edge (and others: [`Grid`]), the first and last slabs
+//!    neighbours across the box's face ([`Grid::even_periodic`]); each rank world holds the whole
 //!    box, and moves it alike from the stress summed over the ranks in the forward message (each
 //!    pair's virial counted by the rank that owns its lower id); the cuts scale with the box's
 //!    strain, and the box's strain asks every rank for a rebuild at the same step (the list's
@@ -37,7 +37,7 @@
 //! a granular assembly's chaos grows such differences over a long run (tests/decomposed.rs
 //! states the bounds of the pressing benchmark).
 
-use crate::engine::domain::{KeyedState, Slabs};
+use crate::engine::domain::{Grid, KeyedState};
 use crate::engine::measure::QuasiStaticSums;
 use crate::engine::walls::N_WALLS;
 use crate::engine::world::{WallOut, World};
@@ -89,7 +89,7 @@ pub struct Spread<L: ContactLaw> {
     /// The whole world holds the rank worlds' state (no chunk run since the last sync).
     synced: bool,
     /// Cuts placed again at the last sync, for the next chunk.
-    recut: Option<Slabs>,
+    recut: Option<Grid>,
 }
 
 impl<L: ContactLaw + Clone> Default for Spread<L> {
@@ -196,31 +196,32 @@ impl<L: ContactLaw + Clone> Spread<L> {
         let Some(r) = self.rank.as_mut() else { return };
         r.gather_into(w, ranks);
         let counts: Vec<usize> = {
-            let s = &r.slabs;
+            let s = &r.grid;
             let mut c = vec![0; s.ranks()];
             w.particles.pos.iter().for_each(|x| c[s.owner(*x)] += 1);
             c
         };
         let mean = w.particles.len() as f64 / counts.len() as f64;
         if counts.iter().any(|&c| c as f64 > 1.05 * mean) {
-            self.recut = Some(slabs_for(w, ranks.size()));
+            self.recut = Some(grid_for(w, ranks.size()));
         }
     }
 }
 
-/// Even slabs of a world: by the centres' quantiles along the longest span (a die), or along
-/// the longest edge of the box (a periodic world).
-fn slabs_for<L: ContactLaw>(w: &World<L>, ranks: usize) -> Slabs {
+/// The processor grid of a world ([`Grid`]): cut along its longest span (a die) or the box's
+/// longest edge (a periodic world), and along a second and third axis where that leaves less
+/// surface between the pieces, at the centres' quantiles.
+fn grid_for<L: ContactLaw>(w: &World<L>, ranks: usize) -> Grid {
     match w.cell.as_ref() {
-        Some(c) => Slabs::even_periodic(&w.particles.pos, c.lengths, ranks),
-        None => Slabs::even(&w.particles.pos, ranks),
+        Some(c) => Grid::even_periodic(&w.particles.pos, c.lengths, ranks),
+        None => Grid::even(&w.particles.pos, ranks),
     }
 }
 
 /// One rank's share: its world (owned spheres and ghosts), and who is whose.
 struct RankWorld<L: ContactLaw> {
     w: World<L>,
-    slabs: Slabs,
+    grid: Grid,
     /// A sphere of radius r is a ghost of the slabs within `reach + r` of its centre: r_max + the
     /// law's gap + the skin (every owned sphere it can be listed with until the next rebuild).
     reach: f64,
@@ -267,11 +268,11 @@ const MOTION_WORDS: usize = 15;
 
 impl<L: ContactLaw + Clone> RankWorld<L> {
     fn take(whole: &World<L>, ranks: &dyn Ranks) -> Self {
-        let slabs = slabs_for(whole, ranks.size());
+        let grid = grid_for(whole, ranks.size());
         let reach = crate::engine::domain::reach(whole);
         let p = &whole.particles;
         let me = ranks.rank();
-        let mut take: Vec<usize> = (0..p.len()).filter(|&i| slabs.holds(me, reach, p.pos[i], p.radius[i])).collect();
+        let mut take: Vec<usize> = (0..p.len()).filter(|&i| grid.holds(me, reach, p.pos[i], p.radius[i])).collect();
         // by id, as after a migration
         take.sort_unstable_by_key(|&i| whole.particles.id[i]);
         let mut w = whole.sub_world(&take, &whole.states_by_id());
@@ -280,7 +281,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         }
         let mut r = RankWorld {
             w,
-            slabs,
+            grid,
             reach,
             owned: Vec::new(),
             send: Vec::new(),
@@ -308,11 +309,11 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
     /// spheres; forces no longer valid (an expansion) are evaluated again, the punch's reaction
     /// summed over the ranks; then the first half-kick and drift. A ghost's force is this rank's share only, so its owner's
     /// kinematics replace it at once (one forward message).
-    fn restart(&mut self, recut: Option<Slabs>, ranks: &dyn Ranks) {
+    fn restart(&mut self, recut: Option<Grid>, ranks: &dyn Ranks) {
         let (valid, rebuild) = self.w.flags();
         let moved = recut.is_some();
         if let Some(s) = recut {
-            self.slabs = s;
+            self.grid = s;
         }
         self.follow_box();
         if rebuild || moved || (!valid && self.rebuild_due) {
@@ -345,7 +346,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
 
     /// Whether sphere i is rank `d`'s: owned, or a ghost there.
     fn member(&self, d: usize, i: usize) -> bool {
-        self.slabs.holds(d, self.reach, self.w.particles.pos[i], self.w.particles.radius[i])
+        self.grid.holds(d, self.reach, self.w.particles.pos[i], self.w.particles.radius[i])
     }
 
     /// Owners and the forward lists, after a rebuild (positions as at the rebuild).
@@ -353,7 +354,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         let (me, size) = (ranks.rank(), ranks.size());
         let p = &self.w.particles;
         let n = p.len();
-        self.owned = (0..n).map(|i| self.slabs.owner(p.pos[i]) == me).collect();
+        self.owned = (0..n).map(|i| self.grid.owner(p.pos[i]) == me).collect();
         let mut by_id: Vec<u32> = (0..n as u32).collect();
         by_id.sort_unstable_by_key(|&i| p.id[i as usize]);
         let (mut send, mut recv) = (vec![Vec::new(); size], vec![Vec::new(); size]);
@@ -364,7 +365,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
                     send[d].push(i);
                 }
             } else {
-                recv[self.slabs.owner(x)].push(i);
+                recv[self.grid.owner(x)].push(i);
             }
         }
         (self.send, self.recv) = (send, recv);
@@ -485,7 +486,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         let mut keyed: Vec<Vec<f64>> = vec![Vec::new(); size];
         for i in (0..p.len()).filter(|&i| self.owned[i]) {
             let x = p.pos[i];
-            if self.slabs.owner(x) != me {
+            if self.grid.owner(x) != me {
                 self.migrations += 1;
             }
             for d in (0..size).filter(|&d| self.member(d, i)) {
@@ -556,11 +557,11 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         }
     }
 
-    /// The slabs' cuts follow the periodic box along their axis (its strain, an expansion), as
+    /// The grid's cuts follow the periodic box along their axes (its strain, an expansion), as
     /// every centre is remapped with it.
     fn follow_box(&mut self) {
         if let Some(c) = self.w.cell.as_ref() {
-            self.slabs.fit_period(c.lengths.to_array()[self.slabs.axis]);
+            self.grid.fit_box(c.lengths);
         }
     }
 

@@ -1,8 +1,11 @@
 //! Spatial domain decomposition of a die world: the first pieces (issue 19; the plan is in
 //! docs/mpi.md, "Scaling plan").
 //!
-//! The world is cut into slabs along one axis, one slab per rank. A rank owns the spheres whose
-//! centres lie in its slab. Its ghosts are the other ranks' spheres within the halo of its slab:
+//! The world is cut by a processor grid ([`Grid`]): into slabs along its longest axis, and, where
+//! that leaves less surface between the pieces, each slab into slabs along a second axis and
+//! those along the third (2 ranks: two slabs; 4 ranks of a flat compact: 2 × 2 bricks). A rank
+//! owns the spheres whose centres lie in its brick. Its ghosts are the other ranks' spheres
+//! within the halo of its brick:
 //! every sphere that one of its own could be listed with (2 r_max + the law's gap + the skin).
 //! The contact states that travel between ranks are keyed by the ids of the two spheres
 //! ([`KeyedState`]), not by their indices, which change at every sort.
@@ -46,6 +49,14 @@ pub struct Slabs {
 }
 
 impl Slabs {
+    /// `pieces` slabs along `axis` with cuts at the quantiles of the coordinates `c` (sorted
+    /// here); no coordinates: every cut at 0 (the first slab takes all).
+    fn at_quantiles(axis: usize, mut c: Vec<f64>, pieces: usize, period: Option<f64>) -> Slabs {
+        c.sort_by(f64::total_cmp);
+        let cuts = (1..pieces).map(|k| c.get((k * c.len() / pieces).min(c.len().saturating_sub(1))).copied().unwrap_or(0.0)).collect();
+        Slabs { axis, cuts, period }
+    }
+
     /// `ranks` slabs along the axis on which the centres spread most, with cuts at the quantiles
     /// of the centres, so that each rank owns about as many spheres (a die compact: along z).
     pub fn even(pos: &[DVec3], ranks: usize) -> Slabs {
@@ -53,10 +64,7 @@ impl Slabs {
         let (lo, hi) = pos.iter().fold((DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)), |(a, b), x| (a.min(*x), b.max(*x)));
         let span = (hi - lo).to_array();
         let axis = (0..3).max_by(|&a, &b| span[a].total_cmp(&span[b])).unwrap_or(2);
-        let mut c: Vec<f64> = pos.iter().map(|x| x.to_array()[axis]).collect();
-        c.sort_by(f64::total_cmp);
-        let cuts = (1..ranks).map(|k| c[(k * c.len() / ranks).min(c.len().saturating_sub(1))]).collect();
-        Slabs { axis, cuts, period: None }
+        Slabs::at_quantiles(axis, pos.iter().map(|x| x.to_array()[axis]).collect(), ranks, None)
     }
 
     /// `ranks` slabs of a periodic box of edges `lengths`, along its longest edge, with cuts at
@@ -67,10 +75,7 @@ impl Slabs {
         let l = lengths.to_array();
         let axis = (0..3).max_by(|&a, &b| l[a].total_cmp(&l[b])).unwrap_or(2);
         let period = l[axis];
-        let mut c: Vec<f64> = pos.iter().map(|x| wrap_along(x.to_array()[axis], period)).collect();
-        c.sort_by(f64::total_cmp);
-        let cuts = (1..ranks).map(|k| c[(k * c.len() / ranks).min(c.len().saturating_sub(1))]).collect();
-        Slabs { axis, cuts, period: Some(period) }
+        Slabs::at_quantiles(axis, pos.iter().map(|x| wrap_along(x.to_array()[axis], period)).collect(), ranks, Some(period))
     }
 
     /// A periodic box whose edge along the axis is now `edge` (its strain, an expansion): the cuts
@@ -129,6 +134,143 @@ impl Slabs {
     }
 
     /// Rank `rank`'s spheres (indices, increasing) and its ghosts ([`Slabs::holds`]).
+    pub fn members(&self, rank: usize, pos: &[DVec3], radius: &[f64], reach: f64) -> (Vec<usize>, Vec<usize>) {
+        let (mut owned, mut ghosts) = (Vec::new(), Vec::new());
+        for (i, (x, &r)) in pos.iter().zip(radius).enumerate() {
+            if self.owner(*x) == rank {
+                owned.push(i);
+            } else if self.holds(rank, reach, *x, r) {
+                ghosts.push(i);
+            }
+        }
+        (owned, ghosts)
+    }
+}
+
+/// A processor grid: the world cut into `dims[0]` slabs along one axis (the centres' quantiles),
+/// each of them into `dims[1]` slabs along a second axis (the quantiles of its own centres), and
+/// each of those into `dims[2]` along the third; so every rank owns as many spheres, to one. The
+/// counts per axis minimise the faces between the pieces (as LAMMPS' `processors *` does for its
+/// box): Σ (n_a − 1) × the compact's section across axis a. Rank k is the pieces' row-major
+/// index. One axis cut: the [`Slabs`] of before, exactly (so 2 ranks are the slabs they were).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grid {
+    /// Pieces per level, the product being the ranks.
+    pub dims: Vec<usize>,
+    /// Level l's slabs, one per piece of the levels before it (row-major).
+    pub levels: Vec<Vec<Slabs>>,
+}
+
+impl Grid {
+    /// The grid of `ranks` pieces of a die world's centres (their bounding box sets the counts).
+    pub fn even(pos: &[DVec3], ranks: usize) -> Grid {
+        assert!(ranks >= 1, "at least one rank");
+        let (lo, hi) = pos.iter().fold((DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)), |(a, b), x| (a.min(*x), b.max(*x)));
+        let span = (hi - lo).max(DVec3::ZERO).to_array();
+        match Self::counts(span, ranks) {
+            None => Grid { dims: vec![ranks], levels: vec![vec![Slabs::even(pos, ranks)]] },
+            Some(axes) => Self::nested(pos, &axes, None),
+        }
+    }
+
+    /// The grid of `ranks` pieces of a periodic box of edges `lengths` (centres wrapped into it).
+    pub fn even_periodic(pos: &[DVec3], lengths: DVec3, ranks: usize) -> Grid {
+        assert!(ranks >= 1, "at least one rank");
+        match Self::counts(lengths.to_array(), ranks) {
+            None => Grid { dims: vec![ranks], levels: vec![vec![Slabs::even_periodic(pos, lengths, ranks)]] },
+            Some(axes) => Self::nested(pos, &axes, Some(lengths)),
+        }
+    }
+
+    /// The pieces per axis of least face area for a compact of extents `span`, as (axis, pieces)
+    /// from the longest axis cut down; None when one axis takes them all (the plain slabs).
+    fn counts(span: [f64; 3], ranks: usize) -> Option<Vec<(usize, usize)>> {
+        let section = |a: usize| span[(a + 1) % 3] * span[(a + 2) % 3];
+        let mut best: Option<(f64, [usize; 3])> = None;
+        for nx in (1..=ranks).filter(|&n| ranks.is_multiple_of(n)) {
+            for ny in (1..=ranks / nx).filter(|&n| (ranks / nx).is_multiple_of(n)) {
+                let n = [nx, ny, ranks / nx / ny];
+                let cost: f64 = (0..3).map(|a| (n[a] - 1) as f64 * section(a)).sum();
+                if best.is_none_or(|(c, _)| cost < c) {
+                    best = Some((cost, n));
+                }
+            }
+        }
+        let (_, n) = best?;
+        let mut axes: Vec<(usize, usize)> = (0..3).filter(|&a| n[a] > 1).map(|a| (a, n[a])).collect();
+        if axes.len() <= 1 {
+            return None;
+        }
+        axes.sort_by(|p, q| span[q.0].total_cmp(&span[p.0]).then(p.0.cmp(&q.0)));
+        Some(axes)
+    }
+
+    /// The nested quantile cuts along `axes` ((axis, pieces), the first cut first).
+    fn nested(pos: &[DVec3], axes: &[(usize, usize)], lengths: Option<DVec3>) -> Grid {
+        let coord = |x: DVec3, a: usize| match lengths {
+            Some(l) => wrap_along(x.to_array()[a], l.to_array()[a]),
+            None => x.to_array()[a],
+        };
+        let mut grid = Grid { dims: Vec::new(), levels: Vec::new() };
+        for &(axis, pieces) in axes {
+            // the centres of each piece of the levels so far
+            let mut groups: Vec<Vec<f64>> = vec![Vec::new(); grid.ranks()];
+            for &x in pos {
+                groups[grid.owner(x)].push(coord(x, axis));
+            }
+            let period = lengths.map(|l| l.to_array()[axis]);
+            grid.levels.push(groups.into_iter().map(|c| Slabs::at_quantiles(axis, c, pieces, period)).collect());
+            grid.dims.push(pieces);
+        }
+        grid
+    }
+
+    pub fn ranks(&self) -> usize {
+        self.dims.iter().product()
+    }
+
+    /// The rank that owns a centre at `x` (every centre has one, a non-finite one too: rank 0).
+    pub fn owner(&self, x: DVec3) -> usize {
+        let mut piece = 0;
+        for (level, &n) in self.levels.iter().zip(&self.dims) {
+            piece = piece * n + level[piece].owner(x);
+        }
+        piece
+    }
+
+    /// Whether a sphere at `x` of radius `r` is rank `d`'s: its owner, or within `reach + r` of
+    /// d's brick along every cut axis ([`Slabs::holds`] at each level; the brick's edges and
+    /// corners included, so a ghost across two cuts is there too).
+    pub fn holds(&self, d: usize, reach: f64, x: DVec3, r: f64) -> bool {
+        if self.owner(x) == d {
+            return true;
+        }
+        let mut index = vec![0; self.dims.len()];
+        let mut rest = d;
+        for (k, &n) in index.iter_mut().zip(&self.dims).rev() {
+            *k = rest % n;
+            rest /= n;
+        }
+        let mut piece = 0;
+        for ((level, &n), &k) in self.levels.iter().zip(&self.dims).zip(&index) {
+            if !level[piece].holds(k, reach, x, r) {
+                return false;
+            }
+            piece = piece * n + k;
+        }
+        true
+    }
+
+    /// A periodic box whose edges are now `lengths`: every cut scales with its axis's edge
+    /// ([`Slabs::fit_period`]). A die's grid does not change.
+    pub fn fit_box(&mut self, lengths: DVec3) {
+        let l = lengths.to_array();
+        for s in self.levels.iter_mut().flatten() {
+            s.fit_period(l[s.axis]);
+        }
+    }
+
+    /// Rank `rank`'s spheres (indices, increasing) and its ghosts ([`Grid::holds`]).
     pub fn members(&self, rank: usize, pos: &[DVec3], radius: &[f64], reach: f64) -> (Vec<usize>, Vec<usize>) {
         let (mut owned, mut ghosts) = (Vec::new(), Vec::new());
         for (i, (x, &r)) in pos.iter().zip(radius).enumerate() {
