@@ -232,6 +232,15 @@ fn two_ranks_press_the_liggghts_benchmark_as_one_does() {
     assert!(rel(serial.relative_density, two.relative_density) < 0.010);
     assert!((serial.coordination - two.coordination).abs() < 0.12);
     assert_eq!(two.lost_contact_states, 0);
+    // every rank's stage times, in rank order, on several ranks only; both ranks report the same
+    let (a, b) = (&two.stage_times_by_rank, &spread[1].stage_times_by_rank);
+    assert!(serial.stage_times_by_rank.is_empty());
+    assert_eq!((a.len(), a), (2, b));
+    for t in a {
+        let secs = |k: &str| t[k].as_f64().unwrap_or(f64::NAN);
+        assert!(secs("pairs_s") > 0.0 && secs("exchange_s") > 0.0 && secs("exchange_s") < two.wall_s, "{t}");
+    }
+    assert_eq!(a[0], two.stage_times, "rank 0's are the summary's own");
     // rank 0 wrote the outputs, as one rank does
     for f in ["press.csv", "checkpoint.bin", "summary.json"] {
         assert!(dir.path().join("two").join(f).exists(), "{f}");
