@@ -378,7 +378,8 @@ impl<L: ContactLaw> ParticleJob<L> {
         let end = r.end;
         let mut psum = 0.0;
         let mut vsum = [0.0f64; 6];
-        let ghosts = if PERIODIC { &[][..] } else { self.ghosts.slice() };
+        // (a mask of another length, which a rebuild never leaves, is no mask)
+        let ghosts = if PERIODIC || self.ghosts.len != rad.len() { &[][..] } else { self.ghosts.slice() };
         for i in r {
             if !ghosts.is_empty() && *ghosts.get_unchecked(i) {
                 // a ghost adds nothing to the punch's partial sum; the block's sum is still due
