@@ -133,17 +133,10 @@ impl Slabs {
         }
     }
 
-    /// Rank `rank`'s spheres (indices, increasing) and its ghosts ([`Slabs::holds`]).
+    /// Rank `rank`'s spheres (indices, increasing) and its ghosts ([`Slabs::holds`]): those of
+    /// the one-level [`Grid`] of these slabs.
     pub fn members(&self, rank: usize, pos: &[DVec3], radius: &[f64], reach: f64) -> (Vec<usize>, Vec<usize>) {
-        let (mut owned, mut ghosts) = (Vec::new(), Vec::new());
-        for (i, (x, &r)) in pos.iter().zip(radius).enumerate() {
-            if self.owner(*x) == rank {
-                owned.push(i);
-            } else if self.holds(rank, reach, *x, r) {
-                ghosts.push(i);
-            }
-        }
-        (owned, ghosts)
+        Grid::from(self.clone()).members(rank, pos, radius, reach)
     }
 }
 
@@ -161,6 +154,13 @@ pub struct Grid {
     pub levels: Vec<Vec<Slabs>>,
 }
 
+impl From<Slabs> for Grid {
+    /// The grid of one level: the slabs themselves.
+    fn from(s: Slabs) -> Grid {
+        Grid { dims: vec![s.ranks()], levels: vec![vec![s]] }
+    }
+}
+
 impl Grid {
     /// The grid of `ranks` pieces of a die world's centres (their bounding box sets the counts).
     pub fn even(pos: &[DVec3], ranks: usize) -> Grid {
@@ -168,7 +168,7 @@ impl Grid {
         let (lo, hi) = pos.iter().fold((DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)), |(a, b), x| (a.min(*x), b.max(*x)));
         let span = (hi - lo).max(DVec3::ZERO).to_array();
         match Self::counts(span, ranks) {
-            None => Grid { dims: vec![ranks], levels: vec![vec![Slabs::even(pos, ranks)]] },
+            None => Slabs::even(pos, ranks).into(),
             Some(axes) => Self::nested(pos, &axes, None),
         }
     }
@@ -177,7 +177,7 @@ impl Grid {
     pub fn even_periodic(pos: &[DVec3], lengths: DVec3, ranks: usize) -> Grid {
         assert!(ranks >= 1, "at least one rank");
         match Self::counts(lengths.to_array(), ranks) {
-            None => Grid { dims: vec![ranks], levels: vec![vec![Slabs::even_periodic(pos, lengths, ranks)]] },
+            None => Slabs::even_periodic(pos, lengths, ranks).into(),
             Some(axes) => Self::nested(pos, &axes, Some(lengths)),
         }
     }
