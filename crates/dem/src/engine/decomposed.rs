@@ -328,7 +328,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             // forces with the spheres)
             self.w.set_flags(false, false);
             self.w.compute_forces();
-            let mine = self.sums();
+            let mine = self.sums(false);
             let mut total: Sums = [0.0; HEADER_WORDS - 1];
             for m in ranks.gather_all(&mine) {
                 for (t, v) in total.iter_mut().zip(m) {
@@ -402,7 +402,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         self.w.particle_stage(continue_step);
         // the punch's reaction and the box's virial: the rank's shares, then every rank's in rank
         // order
-        let mine = self.sums();
+        let mine = self.sums(true);
         let far = self.w.flags().1;
         // the ghosts' kinematics after every step, the last one's too: a later chunk may evaluate
         // forces before it steps (after an expansion), and the damping reads the ghosts'
@@ -566,9 +566,16 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
     }
 
     /// This rank's sums: the punch's reaction from its owned spheres, the virial of the pairs it
-    /// counts.
-    fn sums(&self) -> Sums {
-        let punch: f64 = (0..self.owned.len()).filter(|&i| self.owned[i]).map(|i| self.w.wall_out[i].punch.z).sum();
+    /// counts. `after_stage`: just after the particle stage, whose partial sums of the punch's
+    /// reaction (by blocks of spheres, the ghosts skipped in a die) are then this rank's share,
+    /// as `World::run` sums them (a pass over the owned spheres' wall records cost 1 % of a
+    /// 2-rank step).
+    fn sums(&self, after_stage: bool) -> Sums {
+        let punch: f64 = if after_stage && self.w.cell.is_none() && self.w.ghosts.len() == self.owned.len() {
+            self.w.punch_share()
+        } else {
+            (0..self.owned.len()).filter(|&i| self.owned[i]).map(|i| self.w.wall_out[i].punch.z).sum()
+        };
         let v = self.w.virial_without(&self.uncounted);
         [punch, v[0], v[1], v[2], v[3], v[4], v[5]]
     }

@@ -546,6 +546,12 @@ impl<L: ContactLaw> World<L> {
         (f * self.params.skin).powi(2)
     }
 
+    /// The particle stage's punch reaction (the z force on the particles), summed over its blocks
+    /// in order: this world's share in a rank world, whose ghosts the stage skips.
+    pub(crate) fn punch_share(&self) -> f64 {
+        self.punch_blocks.iter().sum()
+    }
+
     fn measure_punch(&mut self) {
         if let Some(p) = self.die.punch.as_mut() {
             // fixed-order sum of the punch's reactions
