@@ -55,7 +55,8 @@ pub struct StageTimes {
     pub pairs: Duration,
     pub particles: Duration,
     /// A decomposed run's exchanges between the ranks, waiting for the others included
-    /// ([`crate::engine::decomposed`]; part of `particles` and `neighbour`).
+    /// ([`crate::engine::decomposed`]): each step's forward message, beside the other stages,
+    /// and the migrations' messages, which are also part of `neighbour`.
     pub exchange: Duration,
 }
 
