@@ -136,21 +136,25 @@ impl<L: ContactLaw + Clone> Spread<L> {
         for s in 0..nsteps {
             rank.step(ranks, s + 1 < nsteps);
         }
+        // the chunk's counts over the ranks and whether a sphere went non-finite, in one
+        // collective (a hot pressing meets here every 10 steps)
+        let p = &rank.w.particles;
+        let bad = (0..p.len()).any(|i| rank.owned[i] && !(p.pos[i].is_finite() && p.vel[i].is_finite()));
+        let ends = ranks.gather_all(&[(rank.migrations - m0) as f64, (rank.w.lost_states - l0) as f64, f64::from(u8::from(bad))]);
+        let over_ranks = |k: usize| ends.iter().map(|m| m[k]).sum::<f64>();
         let stats = SpreadStats {
             rebuilds: rank.rebuilds - r0,
-            migrations: ranks.sum((rank.migrations - m0) as f64) as u64,
-            lost_states: ranks.sum((rank.w.lost_states - l0) as f64) as u64,
+            migrations: over_ranks(0) as u64,
+            lost_states: over_ranks(1) as u64,
             ghosts: rank.owned.iter().filter(|&&o| !o).count(),
         };
         w.rebuilds += stats.rebuilds;
         w.lost_states += stats.lost_states;
         (w.die, w.time, w.step) = (rank.w.die.clone(), rank.w.time, rank.w.step);
         w.cell.clone_from(&rank.w.cell);
-        let p = &rank.w.particles;
-        let bad = (0..p.len()).any(|i| rank.owned[i] && !(p.pos[i].is_finite() && p.vel[i].is_finite()));
         self.rank = Some(rank);
         self.synced = false;
-        if ranks.any(bad) {
+        if over_ranks(2) > 0.0 {
             self.sync(w, ranks);
         }
         stats
@@ -306,9 +310,10 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
 
     /// The start of a later chunk, as `World::run` starts: the slabs placed again (`recut`) or a
     /// rebuild asked for between the chunks (or due with forces to evaluate) migrate the
-    /// spheres; forces no longer valid (an expansion) are evaluated again, the punch's reaction
-    /// summed over the ranks; then the first half-kick and drift. A ghost's force is this rank's share only, so its owner's
-    /// kinematics replace it at once (one forward message).
+    /// spheres; forces no longer valid (an expansion) are evaluated again; then the first
+    /// half-kick and drift. A ghost's force is this rank's share only, so its owner's kinematics
+    /// replace it at once, in one forward message, which also sums the punch's reaction over the
+    /// ranks (the first step reads it, the half-kick and drift do not).
     fn restart(&mut self, recut: Option<Grid>, ranks: &dyn Ranks) {
         let (valid, rebuild) = self.w.flags();
         let moved = recut.is_some();
@@ -322,26 +327,23 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             self.w.times.neighbour += t.elapsed();
             self.rebuild_due = false;
         }
-        if !valid {
-            // `World::compute_forces` on this rank's list (no rebuild pending), then the punch's
-            // reaction from the owned spheres' shares (a migration alone carries the owners'
-            // forces with the spheres)
+        // `World::compute_forces` on this rank's list (no rebuild pending), and the punch's
+        // reaction from the owned spheres' shares (a migration alone carries the owners' forces
+        // with the spheres); `valid` is alike on every rank (the changes between chunks are)
+        let mine = (!valid).then(|| {
             self.w.set_flags(false, false);
             self.w.compute_forces();
-            let mine = self.sums(false);
-            let mut total: Sums = [0.0; HEADER_WORDS - 1];
-            for m in ranks.gather_all(&mine) {
-                for (t, v) in total.iter_mut().zip(m) {
-                    *t += v;
-                }
-            }
-            self.apply(total);
-        }
+            self.sums(false)
+        });
         let t = Instant::now();
         self.w.first_kick_drift();
         self.w.times.integrate += t.elapsed();
         let far = self.w.flags().1;
-        self.rebuild_due = self.forward(ranks, None, far).1 || self.rebuild_due;
+        let (total, far) = self.forward(ranks, mine, far);
+        if mine.is_some() {
+            self.apply(total);
+        }
+        self.rebuild_due = far || self.rebuild_due;
     }
 
     /// Whether sphere i is rank `d`'s: owned, or a ghost there.
