@@ -333,7 +333,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         let mine = (!valid).then(|| {
             self.w.set_flags(false, false);
             self.w.compute_forces();
-            self.sums(false)
+            self.sums()
         });
         let t = Instant::now();
         self.w.first_kick_drift();
@@ -404,7 +404,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         self.w.particle_stage(continue_step);
         // the punch's reaction and the box's virial: the rank's shares, then every rank's in rank
         // order
-        let mine = self.sums(true);
+        let mine = self.sums();
         let far = self.w.flags().1;
         // the ghosts' kinematics after every step, the last one's too: a later chunk may evaluate
         // forces before it steps (after an expansion), and the damping reads the ghosts'
@@ -567,17 +567,12 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         }
     }
 
-    /// This rank's sums: the punch's reaction from its owned spheres, the virial of the pairs it
-    /// counts. `after_stage`: just after the particle stage, whose partial sums of the punch's
-    /// reaction (by blocks of spheres, the ghosts skipped in a die) are then this rank's share,
-    /// as `World::run` sums them (a pass over the owned spheres' wall records cost 1 % of a
-    /// 2-rank step).
-    fn sums(&self, after_stage: bool) -> Sums {
-        let punch: f64 = if after_stage && self.w.cell.is_none() && self.w.ghosts.len() == self.owned.len() {
-            self.w.punch_share()
-        } else {
-            (0..self.owned.len()).filter(|&i| self.owned[i]).map(|i| self.w.wall_out[i].punch.z).sum()
-        };
+    /// This rank's sums, after a particle stage (a step's, or `compute_forces`'): the punch's
+    /// reaction from its owned spheres, as the stage summed it by blocks (a die's stage skips the
+    /// ghosts; a periodic cell has no punch), and the virial of the pairs it counts.
+    fn sums(&self) -> Sums {
+        debug_assert!(self.w.cell.is_some() || self.w.ghosts.len() == self.owned.len(), "a die's rank world skips its ghosts");
+        let punch = self.w.punch_share();
         let v = self.w.virial_without(&self.uncounted);
         [punch, v[0], v[1], v[2], v[3], v[4], v[5]]
     }

@@ -547,19 +547,16 @@ impl<L: ContactLaw> World<L> {
         (f * self.params.skin).powi(2)
     }
 
-    /// The particle stage's punch reaction (the z force on the particles), summed over its blocks
-    /// in order: this world's share in a rank world, whose ghosts the stage skips.
+    /// The last particle stage's punch reaction (the z force on the particles), summed over its
+    /// blocks in order: the world's, or a rank world's share (its stage skips the ghosts).
     pub(crate) fn punch_share(&self) -> f64 {
-        self.punch_blocks.iter().sum()
+        self.punch_blocks.iter().fold(0.0, |f, b| f + b)
     }
 
     fn measure_punch(&mut self) {
+        // 0 − Σ b is −b₀ − b₁ − … bit for bit (negation is exact), +0 when nothing touches
+        let f = 0.0 - self.punch_share();
         if let Some(p) = self.die.punch.as_mut() {
-            // fixed-order sum of the punch's reactions
-            let mut f = 0.0;
-            for b in &self.punch_blocks {
-                f -= b;
-            }
             p.force = f;
         }
     }
