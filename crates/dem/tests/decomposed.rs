@@ -8,8 +8,7 @@ mod common;
 use common::{add_servo, column};
 use sinterscale_core::ranks::{Local, Ranks};
 use sinterscale_dem::engine::checkpoint;
-use sinterscale_dem::engine::decomposed::{run_spread, SpreadStats};
-use sinterscale_dem::engine::domain::Grid;
+use sinterscale_dem::engine::decomposed::{grid_for, run_spread, SpreadStats};
 use sinterscale_dem::{HertzMindlin, World};
 
 /// The 300-sphere column of tests/domain.rs, settled and pressed towards 30 MPa for 10,000 steps.
@@ -141,7 +140,7 @@ fn spheres_crossing_a_cut_keep_their_contact_history() {
     let size = 4;
     let start = settled_evaluated();
     // the engine's grid (this column's 4 ranks: 2 × 2 bricks)
-    let cuts = Grid::even(&start.particles.pos, size);
+    let cuts = grid_for(&start, size);
     assert_eq!(cuts.dims, vec![2, 2]);
     let mut serial = copy(&start);
     serial.run(steps);

@@ -276,3 +276,43 @@ fn the_periodic_grid_wraps_its_halo_and_follows_the_strain() {
     g.fit_box(l * s);
     assert!(pos.iter().zip(&owners).all(|(&x, &o)| g.owner(x * s) == o), "a strained centre changed owner");
 }
+
+/// Cuts by modelled work: a column of 3,000 centres evenly spread over its height, those of the
+/// lower half weighing 3 (a settled bed: its contacts) and the upper 1 (spheres still falling),
+/// is cut on 2 ranks where the weight below equals the weight above: at a third of the height
+/// (below it 1,000 centres of 3, above it 500 of 3 and 1,500 of 1), to one centre's spacing;
+/// the count cut is at half the height. Unit weights give the count
+/// grid exactly. On 4 ranks of a flat compact (2 × 2 bricks, nested cuts) with one side heavier,
+/// every rank's work is its quarter to within two heavy spheres (one per level).
+#[test]
+fn cuts_by_work_give_every_rank_its_share_of_the_work() {
+    let n = 3000;
+    let pos: Vec<glam::DVec3> = (0..n).map(|i| glam::DVec3::new(1e-7 * (i % 7) as f64, 0.0, (i as f64 + 0.5) / n as f64)).collect();
+    let work: Vec<f64> = pos.iter().map(|x| if x.z < 0.5 { 3.0 } else { 1.0 }).collect();
+    let g = Grid::by_work(&pos, &work, 2);
+    assert_eq!(g.dims, vec![2]);
+    assert_eq!(g.levels[0][0].axis, 2);
+    let cut = g.levels[0][0].cuts[0];
+    assert!((cut - 1.0 / 3.0).abs() <= 1.0 / n as f64, "cut at {cut}, expected 1/3");
+    assert!((Grid::even(&pos, 2).levels[0][0].cuts[0] - 0.5).abs() <= 1.0 / n as f64);
+    assert_eq!(Grid::by_work(&pos, &vec![1.0; n], 2), Grid::even(&pos, 2));
+
+    let (disc_pos, _) = disc(2000, 100e-6, 30e-6);
+    let work: Vec<f64> = disc_pos.iter().map(|x| if x.x + 0.3 * x.y > 20e-6 { 5.0 } else { 1.0 }).collect();
+    let g = Grid::by_work(&disc_pos, &work, 4);
+    assert_eq!(g.dims, vec![2, 2]);
+    assert_eq!(Grid::by_work(&disc_pos, &vec![1.0; disc_pos.len()], 4), Grid::even(&disc_pos, 4));
+    let mut per_rank = [0.0; 4];
+    for (x, &u) in disc_pos.iter().zip(&work) {
+        per_rank[g.owner(*x)] += u;
+    }
+    let share = work.iter().sum::<f64>() / 4.0;
+    assert!(per_rank.iter().all(|&u| (u - share).abs() <= 2.0 * 5.0), "work per rank {per_rank:?}, share {share}");
+    // the count grid leaves them unbalanced (the check can fail)
+    let even = Grid::even(&disc_pos, 4);
+    let mut counted = [0.0; 4];
+    for (x, &u) in disc_pos.iter().zip(&work) {
+        counted[even.owner(*x)] += u;
+    }
+    assert!(counted.iter().any(|&u| (u - share).abs() > 0.1 * share), "count grid's work {counted:?}");
+}

@@ -81,8 +81,9 @@ pub fn run_spread<L: ContactLaw + Clone>(w: &mut World<L>, nsteps: u64, ranks: &
 /// rebuild and lost-state counts are current. A change to the world between chunks must go through [`Spread::each`],
 /// which makes it on the whole world and on this rank's alike (elementwise changes: masses, the
 /// step, the temperature, the expansion, a rebuild asked for). At every sync the cuts are placed
-/// again by counts when a rank holds over 5 % more spheres than the mean (the compact shrinks
-/// along the cut axis), and the spheres migrate at the next chunk. One rank: the whole world runs
+/// again when a rank holds over 5 % more modelled work than the mean ([`work_model`]: the
+/// compact shrinks along the cut axis, or its contacts grow on one side), and the spheres
+/// migrate at the next chunk. One rank: the whole world runs
 /// itself, and `each`, `run` and `sync` are `World`'s own, bit for bit.
 pub struct Spread<L: ContactLaw> {
     rank: Option<RankWorld<L>>,
@@ -199,26 +200,52 @@ impl<L: ContactLaw + Clone> Spread<L> {
         self.synced = true;
         let Some(r) = self.rank.as_mut() else { return };
         r.gather_into(w, ranks);
-        let counts: Vec<usize> = {
+        let work = work_model(w);
+        let by_rank: Vec<f64> = {
             let s = &r.grid;
-            let mut c = vec![0; s.ranks()];
-            w.particles.pos.iter().for_each(|x| c[s.owner(*x)] += 1);
+            let mut c = vec![0.0; s.ranks()];
+            w.particles.pos.iter().zip(&work).for_each(|(x, &u)| c[s.owner(*x)] += u);
             c
         };
-        let mean = w.particles.len() as f64 / counts.len() as f64;
-        if counts.iter().any(|&c| c as f64 > 1.05 * mean) {
+        let mean = work.iter().sum::<f64>() / by_rank.len() as f64;
+        if by_rank.iter().any(|&c| c > 1.05 * mean) {
             self.recut = Some(grid_for(w, ranks.size()));
         }
     }
 }
 
+/// What a touching pair costs a step, in units of one sphere's particle stage: 16.5 ns against
+/// 39 ns on one thread over the LIGGGHTS benchmark's states from a loose bed to the pressed
+/// compact (`cargo run --release -p sinterscale-dem --example stage_cost`, docs/mpi.md "Balance
+/// by modelled work"). A listed pair that does not touch costs a tenth of a sphere, and is left
+/// out: the whole world between chunks keeps only the pairs with a state or a result.
+const CONTACT_WORK: f64 = 0.42;
+
+/// Each sphere's modelled work per step ([`CONTACT_WORK`]): its particle stage, 1, and half of
+/// each touching pair's (the pair is evaluated once for both). A fixed model, not measured
+/// times: the cuts, and so the round-off of a run, depend on the world alone, not on the load
+/// of the machine (a measured balance would gain 0.3–2 % here; docs/mpi.md).
+fn work_model<L: ContactLaw>(w: &World<L>) -> Vec<f64> {
+    let mut work = vec![1.0; w.particles.len()];
+    for (&[a, b], &live) in w.contacts.pairs.iter().zip(&w.contacts.live) {
+        if live != 0 {
+            work[a as usize] += 0.5 * CONTACT_WORK;
+            work[b as usize] += 0.5 * CONTACT_WORK;
+        }
+    }
+    work
+}
+
 /// The processor grid of a world ([`Grid`]): cut along its longest span (a die) or the box's
 /// longest edge (a periodic world), and along a second and third axis where that leaves less
-/// surface between the pieces, at the centres' quantiles.
-fn grid_for<L: ContactLaw>(w: &World<L>, ranks: usize) -> Grid {
+/// surface between the pieces, at the quantiles of the centres weighted by their modelled work
+/// ([`work_model`]), so that a settled bottom and a falling top, or a dense core and a loose
+/// rim, get as much work per rank.
+pub fn grid_for<L: ContactLaw>(w: &World<L>, ranks: usize) -> Grid {
+    let work = work_model(w);
     match w.cell.as_ref() {
-        Some(c) => Grid::even_periodic(&w.particles.pos, c.lengths, ranks),
-        None => Grid::even(&w.particles.pos, ranks),
+        Some(c) => Grid::by_work_periodic(&w.particles.pos, &work, c.lengths, ranks),
+        None => Grid::by_work(&w.particles.pos, &work, ranks),
     }
 }
 

@@ -49,33 +49,60 @@ pub struct Slabs {
 }
 
 impl Slabs {
-    /// `pieces` slabs along `axis` with cuts at the quantiles of the coordinates `c` (sorted
-    /// here); no coordinates: every cut at 0 (the first slab takes all).
-    fn at_quantiles(axis: usize, mut c: Vec<f64>, pieces: usize, period: Option<f64>) -> Slabs {
-        c.sort_by(f64::total_cmp);
-        let cuts = (1..pieces).map(|k| c.get((k * c.len() / pieces).min(c.len().saturating_sub(1))).copied().unwrap_or(0.0)).collect();
+    /// `pieces` slabs along `axis` with cuts at the weighted quantiles of the (coordinate,
+    /// weight) pairs `c` (sorted here by coordinate): cut k is the first coordinate past the
+    /// largest prefix whose weight is at most k/pieces of the whole, so each slab's weight is its
+    /// share to within one sphere's. Unit weights: the plain quantiles, at index k·n/pieces
+    /// rounded down (exact: the prefix sums of ones are integers). No coordinates: every cut at 0.
+    fn at_weighted_quantiles(axis: usize, mut c: Vec<(f64, f64)>, pieces: usize, period: Option<f64>) -> Slabs {
+        c.sort_by(|a, b| a.0.total_cmp(&b.0));
+        // prefix[j]: the weight of the first j coordinates
+        let mut prefix = Vec::with_capacity(c.len() + 1);
+        prefix.push(0.0);
+        for &(_, w) in &c {
+            prefix.push(prefix.last().copied().unwrap_or(0.0) + w);
+        }
+        let total = prefix.last().copied().unwrap_or(0.0);
+        let cuts = (1..pieces)
+            .map(|k| {
+                let target = k as f64 * total / pieces as f64;
+                let j = prefix.partition_point(|&p| p <= target).saturating_sub(1);
+                c.get(j.min(c.len().saturating_sub(1))).map(|e| e.0).unwrap_or(0.0)
+            })
+            .collect();
         Slabs { axis, cuts, period }
     }
 
     /// `ranks` slabs along the axis on which the centres spread most, with cuts at the quantiles
     /// of the centres, so that each rank owns about as many spheres (a die compact: along z).
     pub fn even(pos: &[DVec3], ranks: usize) -> Slabs {
+        Slabs::weighted(pos, None, ranks)
+    }
+
+    /// [`Slabs::even`] with each centre counted by its `work` (None: 1 each).
+    fn weighted(pos: &[DVec3], work: Option<&[f64]>, ranks: usize) -> Slabs {
         assert!(ranks >= 1, "at least one rank");
         let (lo, hi) = pos.iter().fold((DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)), |(a, b), x| (a.min(*x), b.max(*x)));
         let span = (hi - lo).to_array();
         let axis = (0..3).max_by(|&a, &b| span[a].total_cmp(&span[b])).unwrap_or(2);
-        Slabs::at_quantiles(axis, pos.iter().map(|x| x.to_array()[axis]).collect(), ranks, None)
+        Slabs::at_weighted_quantiles(axis, weigh(pos.iter().map(|x| x.to_array()[axis]), work), ranks, None)
     }
 
     /// `ranks` slabs of a periodic box of edges `lengths`, along its longest edge, with cuts at
     /// the quantiles of the wrapped centres. The affine remap of the box's strain keeps every
     /// centre's place between the cuts, so the cuts follow the strain ([`Slabs::fit_period`]).
     pub fn even_periodic(pos: &[DVec3], lengths: DVec3, ranks: usize) -> Slabs {
+        Slabs::weighted_periodic(pos, None, lengths, ranks)
+    }
+
+    /// [`Slabs::even_periodic`] with each centre counted by its `work` (None: 1 each).
+    fn weighted_periodic(pos: &[DVec3], work: Option<&[f64]>, lengths: DVec3, ranks: usize) -> Slabs {
         assert!(ranks >= 1, "at least one rank");
         let l = lengths.to_array();
         let axis = (0..3).max_by(|&a, &b| l[a].total_cmp(&l[b])).unwrap_or(2);
         let period = l[axis];
-        Slabs::at_quantiles(axis, pos.iter().map(|x| wrap_along(x.to_array()[axis], period)).collect(), ranks, Some(period))
+        let c = weigh(pos.iter().map(|x| wrap_along(x.to_array()[axis], period)), work);
+        Slabs::at_weighted_quantiles(axis, c, ranks, Some(period))
     }
 
     /// A periodic box whose edge along the axis is now `edge` (its strain, an expansion): the cuts
@@ -164,21 +191,43 @@ impl From<Slabs> for Grid {
 impl Grid {
     /// The grid of `ranks` pieces of a die world's centres (their bounding box sets the counts).
     pub fn even(pos: &[DVec3], ranks: usize) -> Grid {
+        Grid::weighted(pos, None, ranks)
+    }
+
+    /// The grid of `ranks` pieces of a die world's centres, each centre counted by its `work`
+    /// (a model of what its sphere costs a step; engine/decomposed.rs), so that every rank has
+    /// as much work, to one sphere's.
+    pub fn by_work(pos: &[DVec3], work: &[f64], ranks: usize) -> Grid {
+        assert_eq!(pos.len(), work.len(), "one work per centre");
+        Grid::weighted(pos, Some(work), ranks)
+    }
+
+    /// The grid of a periodic box's centres, each counted by its `work` ([`Grid::by_work`]).
+    pub fn by_work_periodic(pos: &[DVec3], work: &[f64], lengths: DVec3, ranks: usize) -> Grid {
+        assert_eq!(pos.len(), work.len(), "one work per centre");
+        Grid::weighted_periodic(pos, Some(work), lengths, ranks)
+    }
+
+    fn weighted(pos: &[DVec3], work: Option<&[f64]>, ranks: usize) -> Grid {
         assert!(ranks >= 1, "at least one rank");
         let (lo, hi) = pos.iter().fold((DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)), |(a, b), x| (a.min(*x), b.max(*x)));
         let span = (hi - lo).max(DVec3::ZERO).to_array();
         match Self::counts(span, ranks) {
-            None => Slabs::even(pos, ranks).into(),
-            Some(axes) => Self::nested(pos, &axes, None),
+            None => Slabs::weighted(pos, work, ranks).into(),
+            Some(axes) => Self::nested(pos, work, &axes, None),
         }
     }
 
     /// The grid of `ranks` pieces of a periodic box of edges `lengths` (centres wrapped into it).
     pub fn even_periodic(pos: &[DVec3], lengths: DVec3, ranks: usize) -> Grid {
+        Grid::weighted_periodic(pos, None, lengths, ranks)
+    }
+
+    fn weighted_periodic(pos: &[DVec3], work: Option<&[f64]>, lengths: DVec3, ranks: usize) -> Grid {
         assert!(ranks >= 1, "at least one rank");
         match Self::counts(lengths.to_array(), ranks) {
-            None => Slabs::even_periodic(pos, lengths, ranks).into(),
-            Some(axes) => Self::nested(pos, &axes, Some(lengths)),
+            None => Slabs::weighted_periodic(pos, work, lengths, ranks).into(),
+            Some(axes) => Self::nested(pos, work, &axes, Some(lengths)),
         }
     }
 
@@ -205,8 +254,8 @@ impl Grid {
         Some(axes)
     }
 
-    /// The nested quantile cuts along `axes` ((axis, pieces), the first cut first).
-    fn nested(pos: &[DVec3], axes: &[(usize, usize)], lengths: Option<DVec3>) -> Grid {
+    /// The nested (weighted) quantile cuts along `axes` ((axis, pieces), the first cut first).
+    fn nested(pos: &[DVec3], work: Option<&[f64]>, axes: &[(usize, usize)], lengths: Option<DVec3>) -> Grid {
         let coord = |x: DVec3, a: usize| match lengths {
             Some(l) => wrap_along(x.to_array()[a], l.to_array()[a]),
             None => x.to_array()[a],
@@ -214,12 +263,12 @@ impl Grid {
         let mut grid = Grid { dims: Vec::new(), levels: Vec::new() };
         for &(axis, pieces) in axes {
             // the centres of each piece of the levels so far
-            let mut groups: Vec<Vec<f64>> = vec![Vec::new(); grid.ranks()];
-            for &x in pos {
-                groups[grid.owner(x)].push(coord(x, axis));
+            let mut groups: Vec<Vec<(f64, f64)>> = vec![Vec::new(); grid.ranks()];
+            for (i, &x) in pos.iter().enumerate() {
+                groups[grid.owner(x)].push((coord(x, axis), work.map_or(1.0, |w| w[i])));
             }
             let period = lengths.map(|l| l.to_array()[axis]);
-            grid.levels.push(groups.into_iter().map(|c| Slabs::at_quantiles(axis, c, pieces, period)).collect());
+            grid.levels.push(groups.into_iter().map(|c| Slabs::at_weighted_quantiles(axis, c, pieces, period)).collect());
             grid.dims.push(pieces);
         }
         grid
@@ -281,6 +330,14 @@ impl Grid {
             }
         }
         (owned, ghosts)
+    }
+}
+
+/// The coordinates `c` with the works `work` (None: 1 each), as (coordinate, weight).
+fn weigh(c: impl Iterator<Item = f64>, work: Option<&[f64]>) -> Vec<(f64, f64)> {
+    match work {
+        Some(w) => c.zip(w.iter().copied()).collect(),
+        None => c.map(|x| (x, 1.0)).collect(),
     }
 }
 
