@@ -147,8 +147,11 @@ fn two_ranks_make_the_rve_moduli_study_of_one() {
     // round-off, and this cycle amplifies that: its hold's start is an event where a one-ulp
     // shift of one centre jumps from a 4e-11 to a 4e-8 difference in density, and the 2-rank
     // layout from 3e-11 to 5e-7 (measured on the hydrostatic 15 MPa cell; tests/rve_spread.rs
-    // shows round-off, 4e-15, on a cycle without such an event). So every row's density and box
-    // edges must be the serial run's within 1e-5 relative (measured at most 3e-6)
+    // shows round-off, 4e-15, on a cycle without such an event); since the cuts follow the
+    // modelled work (2026-12-24), the layout's 9e-13 before the event becomes 1.0e-5 after it.
+    // So every row's density and box edges must be the serial run's within 1e-4 relative: ten
+    // times the largest measured, and a hundredth of what another seed changes (seeds 1 and 2
+    // of this study: 1.1e-2 to 1.3e-2 in the final density of every path)
     let c = tempfile::tempdir().unwrap();
     let (ok, sc, err) = mpirun(2, &["moduli", &study, "--out", "out", "--json", "--decompose"], c.path());
     assert!(ok, "2-rank decomposed study: {err}");
@@ -171,7 +174,7 @@ fn two_ranks_make_the_rve_moduli_study_of_one() {
         for (p, q) in x.iter().zip(&y) {
             assert_eq!(p.len(), q.len(), "{n}: the same rows");
             let gap = p.iter().zip(q).map(|(u, v)| ((u - v) / u).abs()).fold(0.0, f64::max);
-            assert!(gap < 1e-5, "{n}: a row of rve.csv parts from the serial run's by {gap:e}");
+            assert!(gap < 1e-4, "{n}: a row of rve.csv parts from the serial run's by {gap:e}");
             worst = worst.max(gap);
         }
         let summary = |d: &Path| -> serde_json::Value {

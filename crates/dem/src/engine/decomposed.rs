@@ -214,12 +214,14 @@ impl<L: ContactLaw + Clone> Spread<L> {
     }
 }
 
-/// What a touching pair costs a step, in units of one sphere's particle stage: 16.5 ns against
-/// 39 ns on one thread over the LIGGGHTS benchmark's states from a loose bed to the pressed
-/// compact (`cargo run --release -p sinterscale-dem --example stage_cost`, docs/mpi.md "Balance
-/// by modelled work"). A listed pair that does not touch costs a tenth of a sphere, and is left
-/// out: the whole world between chunks keeps only the pairs with a state or a result.
-const CONTACT_WORK: f64 = 0.42;
+/// What a touching pair costs a step, in units of one sphere's: the pair and particle stages
+/// per step on one thread, fitted over six states of the LIGGGHTS benchmark from the insertion to
+/// the pressed compact as 39 ns per sphere and 25–27 ns per touching pair (0.64 and 0.69 in two
+/// invocations of `cargo run --release -p sinterscale-dem --example stage_cost`; docs/mpi.md,
+/// "Cuts by modelled work"). The listed pairs that do not touch are not seen (the whole world
+/// between chunks keeps only the pairs with a state or a result); a dense bed has more of them,
+/// so the fit charges them to its touching pairs.
+const CONTACT_WORK: f64 = 0.65;
 
 /// Each sphere's modelled work per step ([`CONTACT_WORK`]): its particle stage, 1, and half of
 /// each touching pair's (the pair is evaluated once for both). A fixed model, not measured
