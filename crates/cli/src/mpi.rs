@@ -62,6 +62,55 @@ impl Ranks for WorldRanks {
         let mut rp = PartitionMut::new(&mut recv[..], &rc[..], &rd[..]);
         SimpleCommunicator::world().all_to_all_varcount_into(&sp, &mut rp);
     }
+    fn exchange_among_into(&self, send: &[f64], send_counts: &[usize], recv: &mut Vec<f64>, recv_counts: &[usize]) {
+        // point to point (MPI_Irecv and MPI_Isend, then MPI_Waitall) with the ranks of nonzero
+        // counts only: a brick's neighbours, not every rank of the job
+        assert_eq!(send_counts.len(), self.size, "one count per rank");
+        assert_eq!(recv_counts.len(), self.size, "one count per rank");
+        recv.clear();
+        recv.resize(recv_counts.iter().sum(), 0.0);
+        let me = self.rank;
+        let mut sends: Vec<&[f64]> = Vec::with_capacity(self.size);
+        let mut rest = send;
+        for &n in send_counts {
+            let (m, r) = rest.split_at(n);
+            sends.push(m);
+            rest = r;
+        }
+        let mut recvs: Vec<&mut [f64]> = Vec::with_capacity(self.size);
+        let mut rest = &mut recv[..];
+        for &n in recv_counts {
+            let (m, r) = rest.split_at_mut(n);
+            recvs.push(m);
+            rest = r;
+        }
+        if send_counts[me] == recv_counts[me] {
+            recvs[me].copy_from_slice(sends[me]);
+        }
+        let world = SimpleCommunicator::world();
+        mpi::request::scope(|scope| {
+            let mut pending = Vec::with_capacity(2 * self.size);
+            for (r, buf) in recvs.into_iter().enumerate() {
+                if r != me && !buf.is_empty() {
+                    pending.push(world.process_at_rank(r as i32).immediate_receive_into_with_tag(scope, buf, AMONG_TAG));
+                }
+            }
+            for (r, buf) in sends.iter().enumerate() {
+                if r != me && !buf.is_empty() {
+                    pending.push(world.process_at_rank(r as i32).immediate_send_with_tag(scope, *buf, AMONG_TAG));
+                }
+            }
+            for q in pending {
+                q.wait();
+            }
+        });
+    }
+    fn gather_all_fixed(&self, mine: &[f64]) -> Vec<f64> {
+        // one MPI_Allgather: every rank gives as many words
+        let mut all = vec![0.0f64; mine.len() * self.size];
+        SimpleCommunicator::world().all_gather_into(mine, &mut all[..]);
+        all
+    }
     fn gather_all(&self, mine: &[f64]) -> Vec<Vec<f64>> {
         // the counts (MPI_Allgather), then the words once each (MPI_Allgatherv)
         let world = SimpleCommunicator::world();
@@ -77,6 +126,10 @@ impl Ranks for WorldRanks {
         displs.iter().zip(&counts).map(|(&d, &c)| all[d as usize..(d + c) as usize].to_vec()).collect()
     }
 }
+
+/// The tag of [`Ranks::exchange_among_into`]'s messages (MPI matches them in order per pair of
+/// ranks and tag, and every rank makes the same calls in the same order).
+const AMONG_TAG: mpi::Tag = 19;
 
 /// Where each rank's words start in a buffer of messages back to back.
 fn displacements(counts: &[Count]) -> Vec<Count> {

@@ -364,6 +364,42 @@ fn two_ranks_press_as_one_does() {
     assert_eq!(rows(a.path()), rows(b.path()));
 }
 
+/// Three slabs of `examples/mpi/press.toml` (800 spheres, a 120 µm die cut across its diameter:
+/// the middle slab is 32 µm wide, three times the halo, so the first and the last slabs do not
+/// touch): each step's kinematics go point to point to the touching slab only (MPI_Isend and
+/// MPI_Irecv, `Ranks::exchange_among_into`) and the heads by an all-gather. The same three
+/// ranks as threads of one process (`sinterscale_core::ranks::Local`: one shared mailbox, every
+/// message to every rank) add the same sums in the same order, so the MPI run's `press.csv` must
+/// be theirs byte for byte.
+#[test]
+fn three_slabs_message_only_the_slabs_they_touch() {
+    use sinterscale_core::ranks::{Local, Ranks};
+    use sinterscale_dem::process::press;
+    let (a, b) = twins(&[]);
+    let cfg = example("press.toml");
+    let (ok, _, err) = mpirun(3, &["dem", "press", &cfg, "--threads", "1", "--out", "out", "--json"], a.path());
+    assert!(ok, "3 ranks: {err}");
+    let team = Local::team(3);
+    let out = b.path().join("out");
+    std::thread::scope(|sc| {
+        let hs: Vec<_> = team
+            .iter()
+            .map(|r| {
+                let mut s = press::load(Path::new(&cfg)).unwrap();
+                s.out_dir = out.clone();
+                sc.spawn(move || {
+                    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+                    pool.install(|| press::run_on(&s, r as &dyn Ranks, &mut |_| {})).unwrap()
+                })
+            })
+            .collect();
+        for h in hs {
+            assert_eq!(h.join().unwrap().lost_contact_states, 0);
+        }
+    });
+    same_files(&a.path().join("out"), &out, &["press.csv"]);
+}
+
 /// A pressing interrupted on 2 ranks (its checkpoint: one file, the whole world, written by rank
 /// 0) resumes on 2 ranks to the uninterrupted 2-rank run bit for bit, and on 1 rank to a run
 /// within the tolerance above (2.5 % on the punch height).

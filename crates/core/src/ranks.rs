@@ -55,9 +55,26 @@ pub trait Ranks: Send + Sync {
         }
     }
 
+    /// [`Ranks::exchange_into`] where only the ranks with words to exchange meet: a zero count
+    /// means no message at all (not an empty one), so each rank talks only to the ranks whose
+    /// counts to it or from it are not zero (a decomposed run's bricks that touch). Every rank
+    /// must know the counts of both directions, as for `exchange_into`, and the counts must
+    /// agree pairwise (what r sends to s is what s expects from r). Not a barrier. The default
+    /// is `exchange_into` itself (the messages to the others are then empty).
+    fn exchange_among_into(&self, send: &[f64], send_counts: &[usize], recv: &mut Vec<f64>, recv_counts: &[usize]) {
+        self.exchange_into(send, send_counts, recv, recv_counts);
+    }
+
     /// Collective: every rank's `mine`, in rank order, on every rank (an all-gather).
     fn gather_all(&self, mine: &[f64]) -> Vec<Vec<f64>> {
         self.exchange(vec![mine.to_vec(); self.size()])
+    }
+
+    /// Collective: [`Ranks::gather_all`] when every rank gives as many words (`mine.len()` the
+    /// same on all): every rank's words back to back, in rank order (the transport may then skip
+    /// gathering the counts).
+    fn gather_all_fixed(&self, mine: &[f64]) -> Vec<f64> {
+        self.gather_all(mine).concat()
     }
 
     /// Collective: the sum of every rank's `x`, added in rank order (the same on every rank, for

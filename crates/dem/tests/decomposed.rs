@@ -85,7 +85,9 @@ fn all_alike(worlds: &[World<HertzMindlin>]) -> bool {
     })
 }
 
-/// On 2, 3 and 4 ranks (slabs, and 2 × 2 bricks) the pressed column's step is the whole world's: after one step the forces
+/// On 2, 3 and 4 ranks (slabs, and 2 × 2 bricks; of 3 slabs the first and the last do not touch,
+/// and their messages go to the touching slab only) the pressed column's step is the whole
+/// world's: after one step the forces
 /// agree to round-off (the pair sums run in another order: measured 2e-15 of the largest force),
 /// after 1,000 steps to 1e-8 (measured 1.3e-10), and the punch (servo-controlled from the force
 /// summed over the ranks) stands where the whole world's does. A granular assembly amplifies
@@ -125,6 +127,10 @@ fn the_ghosts_give_every_rank_the_whole_worlds_step() {
             assert!(((p.force - q.force) / p.force).abs() < tol && (p.z - q.z).abs() < tol * 4e-6, "punch {:?} against {:?}", q, p);
             assert_eq!(stats[0].lost_states, 0);
             assert!(stats[0].ghosts > 30, "a slab of this column has ghosts: {}", stats[0].ghosts);
+            // 2 slabs and 2 × 2 bricks all touch (one all-to-all a step); of 3 slabs the
+            // lowest touches the middle one only, so the messages go to the touching slabs
+            // alone (and the heads by an all-gather)
+            assert_eq!(stats[0].neighbours, if size == 3 { 1 } else { size - 1 }, "{size} ranks: rank 0's neighbours");
         }
     }
 }
@@ -180,8 +186,9 @@ fn spheres_crossing_a_cut_keep_their_contact_history() {
 /// order) and the settling's chaos grows that, so a layout is another member of the ensemble. The
 /// scatter: 800 spheres of examples/mpi/press.toml over 5 seeds give σ 0.85 % in the punch height,
 /// 0.52 % in ρ and 0.06 in the coordination (tests/mpi_cli.rs of the command line); scaled by
-/// √(800/1900), 3σ is 1.6 %, 1.0 % and 0.12. Measured: punch 29.325 µm on 1 rank, 29.236 on 2,
-/// 29.080 on 3 (LIGGGHTS 29.229); ρ 0.5358, 0.5374, 0.5403; coordination 4.295, 4.319, 4.314.
+/// √(800/1900), 3σ is 1.6 %, 1.0 % and 0.12. Measured: punch 29.325 µm on 1 rank, 29.180 on 2,
+/// 29.125 on 3 (LIGGGHTS 29.229); ρ 0.5358, 0.5385, 0.5395; coordination 4.295, 4.308, 4.295
+/// (the cuts by modelled work; by counts 29.236 and 29.080 µm).
 #[test]
 fn two_ranks_press_the_liggghts_benchmark_as_one_does() {
     use sinterscale_dem::process::press;

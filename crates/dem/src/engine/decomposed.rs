@@ -58,6 +58,10 @@ pub struct SpreadStats {
     pub lost_states: u64,
     /// This rank's ghosts at the last rebuild.
     pub ghosts: usize,
+    /// The other ranks this rank's forward messages go to or come from at the last rebuild (the
+    /// bricks that touch its own); when every rank's is all the others, one all-to-all carries
+    /// each step's messages.
+    pub neighbours: usize,
 }
 
 /// Advances the whole world `w` (the same on every rank) by `nsteps` steps spread over `ranks`;
@@ -118,7 +122,7 @@ impl<L: ContactLaw + Clone> Spread<L> {
         if ranks.size() <= 1 || nsteps == 0 {
             let (r0, l0) = (w.rebuilds, w.lost_states);
             w.run(nsteps);
-            return SpreadStats { rebuilds: w.rebuilds - r0, migrations: 0, lost_states: w.lost_states - l0, ghosts: 0 };
+            return SpreadStats { rebuilds: w.rebuilds - r0, migrations: 0, lost_states: w.lost_states - l0, ghosts: 0, neighbours: 0 };
         }
         let mut rank = match self.rank.take() {
             None => {
@@ -148,6 +152,7 @@ impl<L: ContactLaw + Clone> Spread<L> {
             migrations: over_ranks(0) as u64,
             lost_states: over_ranks(1) as u64,
             ghosts: rank.owned.iter().filter(|&&o| !o).count(),
+            neighbours: (0..ranks.size()).filter(|&d| !rank.send[d].is_empty() || !rank.recv[d].is_empty()).count(),
         };
         w.rebuilds += stats.rebuilds;
         w.lost_states += stats.lost_states;
@@ -276,6 +281,11 @@ struct RankWorld<L: ContactLaw> {
     rebuild_due: bool,
     /// The forward message's buffers, kept from step to step.
     forward_buffers: ForwardBuffers,
+    /// Every rank holds ghosts of every other (a few ranks, or bricks that all touch): each
+    /// step's heads and kinematics go in one all-to-all. Otherwise the heads go by an all-gather
+    /// and the kinematics only to the bricks that touch ([`Ranks::exchange_among_into`]). The
+    /// same on every rank (decided together at each rebuild).
+    dense: bool,
 }
 
 /// The words of a forward message to every rank and from every rank, back to back.
@@ -325,6 +335,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             migrations: 0,
             rebuild_due: false,
             forward_buffers: ForwardBuffers::default(),
+            dense: true,
         };
         r.relist(ranks);
         // the forces are the whole world's (copied with the spheres): the first half-kick and
@@ -399,6 +410,11 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
                 recv[self.grid.owner(x)].push(i);
             }
         }
+        // the transport of the forward messages: one all-to-all while every rank touches every
+        // other, else messages to the touching bricks only (the same choice on every rank)
+        let touches = |l: &[Vec<u32>]| l.iter().enumerate().all(|(d, l)| d == me || !l.is_empty());
+        let mine = f64::from(u8::from(touches(&send) && touches(&recv)));
+        self.dense = ranks.gather_all(&[mine]).iter().all(|m| m[0] != 0.0);
         (self.send, self.recv) = (send, recv);
     }
 
@@ -450,39 +466,54 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
     /// any rank.
     fn forward(&mut self, ranks: &dyn Ranks, sums: Option<Sums>, far: bool) -> (Sums, bool) {
         let words = KINEMATIC_WORDS;
+        let mut head = [0.0; HEADER_WORDS];
+        head[0] = f64::from(u8::from(far));
+        head[1..].copy_from_slice(&sums.unwrap_or_default());
+        // the heads travel in the messages (dense) or by an all-gather (sparse)
+        let in_message = if self.dense { HEADER_WORDS } else { 0 };
         let p = &self.w.particles;
         let f = &mut self.forward_buffers;
         f.send.clear();
         f.send_counts.clear();
         for list in &self.send {
-            f.send.push(f64::from(u8::from(far)));
-            f.send.extend_from_slice(&sums.unwrap_or_default());
+            if self.dense {
+                f.send.extend_from_slice(&head);
+            }
             for &i in list {
                 let i = i as usize;
                 for v in [p.pos[i], p.vel[i], p.omega[i]] {
                     f.send.extend_from_slice(&v.to_array());
                 }
             }
-            f.send_counts.push(HEADER_WORDS + words * list.len());
+            f.send_counts.push(in_message + words * list.len());
         }
         f.recv_counts.clear();
-        f.recv_counts.extend(self.recv.iter().map(|l| HEADER_WORDS + words * l.len()));
+        f.recv_counts.extend(self.recv.iter().map(|l| in_message + words * l.len()));
         let t = Instant::now();
-        ranks.exchange_into(&f.send, &f.send_counts, &mut f.recv, &f.recv_counts);
+        let heads = if self.dense {
+            ranks.exchange_into(&f.send, &f.send_counts, &mut f.recv, &f.recv_counts);
+            Vec::new()
+        } else {
+            let heads = ranks.gather_all_fixed(&head);
+            ranks.exchange_among_into(&f.send, &f.send_counts, &mut f.recv, &f.recv_counts);
+            heads
+        };
         self.w.times.exchange += t.elapsed();
         let (mut total, mut any): (Sums, bool) = ([0.0; HEADER_WORDS - 1], false);
         let p = &mut self.w.particles;
         let mut at = 0;
-        for (list, &n) in self.recv.iter().zip(&f.recv_counts) {
+        for (r, (list, &n)) in self.recv.iter().zip(&f.recv_counts).enumerate() {
             let m = &f.recv[at..at + n];
             at += n;
-            any |= m[0] != 0.0;
-            for (t, v) in total.iter_mut().zip(&m[1..HEADER_WORDS]) {
+            // every rank's head in rank order, whichever way it came: the same sums
+            let h = if self.dense { &m[..HEADER_WORDS] } else { &heads[HEADER_WORDS * r..HEADER_WORDS * (r + 1)] };
+            any |= h[0] != 0.0;
+            for (t, v) in total.iter_mut().zip(&h[1..HEADER_WORDS]) {
                 *t += v;
             }
             for (k, &i) in list.iter().enumerate() {
                 let i = i as usize;
-                let v = |j: usize| DVec3::from_slice(&m[HEADER_WORDS + words * k + 3 * j..]);
+                let v = |j: usize| DVec3::from_slice(&m[in_message + words * k + 3 * j..]);
                 (p.pos[i], p.vel[i], p.omega[i]) = (v(0), v(1), v(2));
             }
         }
