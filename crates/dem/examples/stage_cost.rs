@@ -45,12 +45,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             let t = w.times;
             let busy = (t.pairs + t.particles + t.integrate - t0.pairs - t0.particles - t0.integrate).as_secs_f64();
-            *row = (
-                w.particles.len() as f64,
-                touching,
-                listed,
-                [std::mem::take(&mut row.3), vec![busy / (steps / slices * slices) as f64]].concat(),
-            );
+            (row.0, row.1, row.2) = (w.particles.len() as f64, touching, listed);
+            row.3.push(busy / (steps / slices * slices) as f64);
         }
     }
     let (mut snn, mut snt, mut stt, mut sny, mut sty) = (0.0, 0.0, 0.0, 0.0, 0.0);

@@ -214,7 +214,7 @@ impl<L: ContactLaw + Clone> Spread<L> {
         };
         let mean = work.iter().sum::<f64>() / by_rank.len() as f64;
         if by_rank.iter().any(|&c| c > 1.05 * mean) {
-            self.recut = Some(grid_for(w, ranks.size()));
+            self.recut = Some(grid_by_work(w, &work, ranks.size()));
         }
     }
 }
@@ -249,10 +249,14 @@ fn work_model<L: ContactLaw>(w: &World<L>) -> Vec<f64> {
 /// ([`work_model`]), so that a settled bottom and a falling top, or a dense core and a loose
 /// rim, get as much work per rank.
 pub fn grid_for<L: ContactLaw>(w: &World<L>, ranks: usize) -> Grid {
-    let work = work_model(w);
+    grid_by_work(w, &work_model(w), ranks)
+}
+
+/// [`grid_for`] with the spheres' modelled work already at hand.
+fn grid_by_work<L: ContactLaw>(w: &World<L>, work: &[f64], ranks: usize) -> Grid {
     match w.cell.as_ref() {
-        Some(c) => Grid::by_work_periodic(&w.particles.pos, &work, c.lengths, ranks),
-        None => Grid::by_work(&w.particles.pos, &work, ranks),
+        Some(c) => Grid::by_work_periodic(&w.particles.pos, work, c.lengths, ranks),
+        None => Grid::by_work(&w.particles.pos, work, ranks),
     }
 }
 
