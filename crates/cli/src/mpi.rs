@@ -4,7 +4,9 @@
 //! The rsmpi crate is used rather than raw FFI: it finds the MPI library (mpicc or pkg-config)
 //! and gives typed collectives. The calls made: an all-gather of one byte per rank at each
 //! meeting, an all-to-all of counts then of words for a decomposed DEM run's messages
-//! ([`Ranks::exchange`]), and `MPI_Abort` when a rank panics (so the others do not wait for it
+//! ([`Ranks::exchange`]), point-to-point messages to the bricks that touch where not every brick
+//! touches every other ([`Ranks::exchange_among_into`] each step, [`Ranks::exchange_among`] at the
+//! rebuilds), and `MPI_Abort` when a rank panics (so the others do not wait for it
 //! forever).
 //! The studies call the meeting from one thread at a time (whichever rayon worker runs the
 //! command), hence MPI's `Serialized` threading level.
@@ -105,6 +107,30 @@ impl Ranks for WorldRanks {
             }
         });
     }
+    fn exchange_among(&self, out: Vec<Vec<f64>>, peers: &[usize]) -> Vec<Vec<f64>> {
+        // point to point with the peers alone: MPI_Isend to each, then a probed receive of each
+        // (MPI_Mprobe and MPI_Mrecv: the receiver need not know the size), then the sends' wait
+        assert_eq!(out.len(), self.size, "one message per rank");
+        let me = self.rank;
+        assert!(
+            out.iter().enumerate().all(|(d, m)| d == me || peers.contains(&d) || m.is_empty()),
+            "rank {me}: a message to a rank that is not a peer"
+        );
+        let mut back = vec![Vec::new(); self.size];
+        back[me].clone_from(&out[me]);
+        let world = SimpleCommunicator::world();
+        mpi::request::scope(|scope| {
+            let sends: Vec<_> =
+                peers.iter().map(|&d| world.process_at_rank(d as i32).immediate_send_with_tag(scope, &out[d][..], MIGRATE_TAG)).collect();
+            for &d in peers {
+                back[d] = world.process_at_rank(d as i32).receive_vec_with_tag::<f64>(MIGRATE_TAG).0;
+            }
+            for q in sends {
+                q.wait();
+            }
+        });
+        back
+    }
     fn gather_all_fixed(&self, mine: &[f64]) -> Vec<f64> {
         // one MPI_Allgather: every rank gives as many words
         let mut all = vec![0.0f64; mine.len() * self.size];
@@ -130,6 +156,8 @@ impl Ranks for WorldRanks {
 /// The tag of [`Ranks::exchange_among_into`]'s messages (MPI matches them in order per pair of
 /// ranks and tag, and every rank makes the same calls in the same order).
 const AMONG_TAG: mpi::Tag = 19;
+/// The tag of [`Ranks::exchange_among`]'s messages (a decomposed run's migrations).
+const MIGRATE_TAG: mpi::Tag = 20;
 
 /// Where each rank's words start in a buffer of messages back to back.
 fn displacements(counts: &[Count]) -> Vec<Count> {

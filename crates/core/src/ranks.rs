@@ -65,6 +65,22 @@ pub trait Ranks: Send + Sync {
         self.exchange_into(send, send_counts, recv, recv_counts);
     }
 
+    /// [`Ranks::exchange`] among `peers` only (other ranks than this one, a relation that holds
+    /// both ways: r lists s when s lists r): `out[r]` goes to each peer r, even when empty, and
+    /// must be empty for every other rank; returns what each peer sent (empty from the others),
+    /// and `out` of this rank itself. The sizes need not be known. Every rank calls it at the
+    /// same point; the default is `exchange` itself (every rank meets), which checks that no
+    /// message goes to or comes from a rank that is not a peer, as a transport of messages
+    /// between peers alone would lose it.
+    fn exchange_among(&self, out: Vec<Vec<f64>>, peers: &[usize]) -> Vec<Vec<f64>> {
+        let me = self.rank();
+        let peer = |d: usize| d == me || peers.contains(&d);
+        assert!(out.iter().enumerate().all(|(d, m)| peer(d) || m.is_empty()), "rank {me}: a message to a rank that is not a peer");
+        let back = self.exchange(out);
+        assert!(back.iter().enumerate().all(|(d, m)| peer(d) || m.is_empty()), "rank {me}: a message from a rank that is not a peer");
+        back
+    }
+
     /// Collective: every rank's `mine`, in rank order, on every rank (an all-gather).
     fn gather_all(&self, mine: &[f64]) -> Vec<Vec<f64>> {
         self.exchange(vec![mine.to_vec(); self.size()])

@@ -8,7 +8,7 @@ mod common;
 use common::{add_servo, column};
 use sinterscale_core::ranks::{Local, Ranks};
 use sinterscale_dem::engine::checkpoint;
-use sinterscale_dem::engine::decomposed::{grid_for, run_spread, SpreadStats};
+use sinterscale_dem::engine::decomposed::{grid_for, run_spread, Spread, SpreadStats};
 use sinterscale_dem::{HertzMindlin, World};
 
 /// The 300-sphere column of tests/domain.rs, settled and pressed towards 30 MPa for 10,000 steps.
@@ -131,6 +131,7 @@ fn the_ghosts_give_every_rank_the_whole_worlds_step() {
             // lowest touches the middle one only, so the messages go to the touching slabs
             // alone (and the heads by an all-gather)
             assert_eq!(stats[0].neighbours, if size == 3 { 1 } else { size - 1 }, "{size} ranks: rank 0's neighbours");
+            assert_eq!(stats[0].migrations_among, 0, "{size} ranks: no rebuild in this pressed column");
         }
     }
 }
@@ -177,6 +178,92 @@ fn spheres_crossing_a_cut_keep_their_contact_history() {
         lost.iter().find(|k| k.ids == *ids).map_or(a.length(), |k| (k.state.xi - a).length())
     })) / smax;
     assert!(worst > 1e-3, "the control should lose the history: {worst:e}");
+}
+
+/// Of 3 slabs of the settling column the first touches the middle one only, and so its spheres
+/// and contact states migrate to the middle slab alone at every rebuild (not to every rank): the
+/// thread ranks' transport checks that nothing goes to or comes from the slab it does not touch,
+/// and the run ends with the whole world's contacts and springs (to 1e-9 of the largest).
+#[test]
+fn migrations_go_to_the_touching_slabs_only() {
+    let (steps, size) = (1000, 3);
+    let start = settled_evaluated();
+    assert_eq!(grid_for(&start, size).dims, vec![3], "3 slabs");
+    let mut serial = copy(&start);
+    serial.run(steps);
+    let (worlds, stats) = spread(&start, size, 1, steps);
+    let s = stats[0];
+    println!("3 slabs, {steps} steps: {s:?}");
+    assert_eq!(s.neighbours, 1, "the lowest slab touches the middle one only");
+    assert!(s.migrations >= 5 && s.rebuilds >= 5, "{s:?}");
+    assert_eq!(s.migrations_among, s.rebuilds, "every rebuild's migration to the touching slabs only: {s:?}");
+    assert_eq!(s.lost_states, 0);
+    let (mine, whole) = (worlds[0].states_by_id(), serial.states_by_id());
+    assert_eq!(mine.iter().map(|k| k.ids).collect::<Vec<_>>(), whole.iter().map(|k| k.ids).collect::<Vec<_>>());
+    let smax = largest(whole.iter().map(|k| k.state.xi.length()));
+    let ds = largest(mine.iter().zip(&whole).map(|(a, b)| (a.state.xi - b.state.xi).length())) / smax;
+    assert!(ds < 1e-9, "springs differ by {ds:e} of the largest");
+}
+
+/// While the column settles on 5 thread ranks in chunks of 500 steps (as a hot pressing runs,
+/// the whole world gathered after each), the work drains to the lower slabs and the cuts are placed
+/// again; then spheres go to slabs beyond the ones their slab touched, and that migration goes to
+/// every rank (the touching slabs alone would lose them: the thread ranks' transport checks that
+/// nothing goes to another). Every sphere and contact state arrives, and the column settles as on
+/// one rank.
+#[test]
+fn a_migration_beyond_the_touching_slabs_goes_to_every_rank() {
+    let (size, chunks, steps) = (5, 10, 500);
+    let start = column(300, 30e-6, 0.3, 0.3, 14);
+    assert_eq!(grid_for(&start, size).dims, vec![size], "slabs");
+    let mut serial = copy(&start);
+    serial.run(chunks as u64 * steps);
+    let team = Local::team(size);
+    let start = &start;
+    let out: Vec<(World<HertzMindlin>, Vec<SpreadStats>)> = std::thread::scope(|s| {
+        let hs: Vec<_> = team
+            .iter()
+            .map(|r| {
+                s.spawn(move || {
+                    let (mut w, mut spread) = (copy(start), Spread::new());
+                    let stats = (0..chunks)
+                        .map(|_| {
+                            let st = spread.run(&mut w, steps, r as &dyn Ranks);
+                            spread.sync(&mut w, r as &dyn Ranks);
+                            st
+                        })
+                        .collect();
+                    (w, stats)
+                })
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let worlds: Vec<World<HertzMindlin>> = out.iter().map(|e| copy(&e.0)).collect();
+    assert!(all_alike(&worlds), "ranks hold different worlds");
+    let stats = &out[0].1;
+    let sum = |f: fn(&SpreadStats) -> u64| stats.iter().map(f).sum::<u64>();
+    let (among, to_all, lost) = (sum(|s| s.migrations_among), sum(|s| s.migrations_to_all), sum(|s| s.lost_states));
+    let w = &worlds[0];
+    let height = |v: &World<HertzMindlin>| v.particles.pos.iter().map(|x| x.z).sum::<f64>() / v.particles.len() as f64;
+    println!(
+        "5 slabs: {among} migrations to the touching slabs, {to_all} to every rank; mean height {:.4e} m, one rank {:.4e} m",
+        height(w),
+        height(&serial)
+    );
+    let ids = |v: &World<HertzMindlin>| {
+        let mut i = v.particles.id.clone();
+        i.sort_unstable();
+        i
+    };
+    assert_eq!(ids(w).len(), ids(&serial).len(), "every sphere arrives");
+    assert_eq!(ids(w), ids(&serial), "every sphere arrives");
+    assert_eq!(lost, 0);
+    assert_eq!(w.states_by_id().len(), serial.states_by_id().len());
+    assert!(to_all >= 1 && among >= 1, "both transports: {among} and {to_all}");
+    // the layout's round-off grows in the collisions, but the settled column stands as one rank's
+    // (measured 1e-5 apart; a lost sphere or state would show in the counts above)
+    assert!((height(w) / height(&serial) - 1.0).abs() < 1e-3);
 }
 
 /// The LIGGGHTS cold-pressing benchmark (1,900 spheres, 40,000 settling and 60,000 servo steps to

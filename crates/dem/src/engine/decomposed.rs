@@ -50,7 +50,8 @@ use std::time::Instant;
 /// What a spread run did (the same on every rank, but `ghosts`, which is this rank's).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SpreadStats {
-    /// Rebuilds of the rank worlds (all ranks rebuild together), the first one included.
+    /// Rebuilds of the rank worlds during the steps (all ranks rebuild together; not the one
+    /// that starts a call: the slabs' first lists, or a later chunk's migration).
     pub rebuilds: u64,
     /// Spheres that changed owner at the rebuilds, over all ranks.
     pub migrations: u64,
@@ -62,6 +63,13 @@ pub struct SpreadStats {
     /// bricks that touch its own); when every rank's is all the others, one all-to-all carries
     /// each step's messages.
     pub neighbours: usize,
+    /// Rebuilds whose migration of spheres and states went to the touching bricks only, not to
+    /// every rank (all ranks alike).
+    pub migrations_among: u64,
+    /// Migrations that went to every rank where not every brick touches every other: a sphere
+    /// or state went beyond the touching bricks, as after the cuts moved (at a chunk's start
+    /// too; all ranks alike).
+    pub migrations_to_all: u64,
 }
 
 /// Advances the whole world `w` (the same on every rank) by `nsteps` steps spread over `ranks`;
@@ -122,22 +130,31 @@ impl<L: ContactLaw + Clone> Spread<L> {
         if ranks.size() <= 1 || nsteps == 0 {
             let (r0, l0) = (w.rebuilds, w.lost_states);
             w.run(nsteps);
-            return SpreadStats { rebuilds: w.rebuilds - r0, migrations: 0, lost_states: w.lost_states - l0, ghosts: 0, neighbours: 0 };
+            return SpreadStats {
+                rebuilds: w.rebuilds - r0,
+                migrations: 0,
+                lost_states: w.lost_states - l0,
+                ghosts: 0,
+                neighbours: 0,
+                migrations_among: 0,
+                migrations_to_all: 0,
+            };
         }
-        let mut rank = match self.rank.take() {
+        let (mut rank, f0) = match self.rank.take() {
             None => {
                 if !w.flags().0 {
                     // forces at the start, as `run` computes them (every rank alike)
                     w.compute_forces();
                 }
-                RankWorld::take(w, ranks)
+                (RankWorld::take(w, ranks), 0)
             }
             Some(mut r) => {
+                let f0 = r.to_all;
                 r.restart(self.recut.take(), ranks);
-                r
+                (r, f0)
             }
         };
-        let (r0, m0, l0) = (rank.rebuilds, rank.migrations, rank.w.lost_states);
+        let (r0, m0, l0, a0) = (rank.rebuilds, rank.migrations, rank.w.lost_states, rank.among_rebuilds);
         for s in 0..nsteps {
             rank.step(ranks, s + 1 < nsteps);
         }
@@ -153,6 +170,8 @@ impl<L: ContactLaw + Clone> Spread<L> {
             lost_states: over_ranks(1) as u64,
             ghosts: rank.owned.iter().filter(|&&o| !o).count(),
             neighbours: (0..ranks.size()).filter(|&d| !rank.send[d].is_empty() || !rank.recv[d].is_empty()).count(),
+            migrations_among: rank.among_rebuilds - a0,
+            migrations_to_all: rank.to_all - f0,
         };
         w.rebuilds += stats.rebuilds;
         w.lost_states += stats.lost_states;
@@ -280,6 +299,10 @@ struct RankWorld<L: ContactLaw> {
     uncounted: Vec<u32>,
     rebuilds: u64,
     migrations: u64,
+    /// Rebuilds whose migration went to the touching bricks only.
+    among_rebuilds: u64,
+    /// Migrations to every rank while not every brick touches every other.
+    to_all: u64,
     /// A rebuild is due at the next step: an owner's sphere drifted beyond the list's trigger (any
     /// rank's, from the last forward message).
     rebuild_due: bool,
@@ -337,6 +360,8 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             uncounted: Vec::new(),
             rebuilds: 0,
             migrations: 0,
+            among_rebuilds: 0,
+            to_all: 0,
             rebuild_due: false,
             forward_buffers: ForwardBuffers::default(),
             dense: true,
@@ -550,12 +575,17 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         let p = &self.w.particles;
         let mut spheres: Vec<Vec<f64>> = vec![Vec::new(); size];
         let mut keyed: Vec<Vec<f64>> = vec![Vec::new(); size];
+        // the ranks each step's messages go to and come from (the touching bricks; the relation
+        // holds both ways, as the forward counts agree pairwise)
+        let peer: Vec<bool> = (0..size).map(|d| d != me && (!self.send[d].is_empty() || !self.recv[d].is_empty())).collect();
+        let mut beyond = false;
         for i in (0..p.len()).filter(|&i| self.owned[i]) {
             let x = p.pos[i];
             if self.grid.owner(x) != me {
                 self.migrations += 1;
             }
             for d in (0..size).filter(|&d| self.member(d, i)) {
+                beyond |= d != me && !peer[d];
                 pack_sphere(&self.w, i, &mut spheres[d]);
             }
         }
@@ -564,10 +594,19 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
                 pack_state(k, &mut keyed[d]);
             }
         }
+        // to the touching bricks alone when no rank's spheres go beyond them (a sphere moves at
+        // most half the skin between rebuilds, so it stays within them unless the cuts moved),
+        // else to every rank; the same choice on every rank. While every brick touches every
+        // other, the all-to-all carries the same messages.
+        let among = !self.dense && ranks.gather_all(&[f64::from(u8::from(beyond))]).iter().all(|m| m[0] == 0.0);
         let out: Vec<Vec<f64>> = spheres
             .into_iter()
             .zip(keyed)
-            .map(|(s, k)| {
+            .enumerate()
+            .map(|(d, (s, k))| {
+                if among && d != me && !peer[d] {
+                    return Vec::new();
+                }
                 let mut m = vec![s.len() as f64];
                 m.extend(s);
                 m.extend(k);
@@ -575,12 +614,19 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             })
             .collect();
         let t = Instant::now();
-        let back = ranks.exchange(out);
+        let back = if among {
+            self.among_rebuilds += 1;
+            let peers: Vec<usize> = (0..size).filter(|&d| peer[d]).collect();
+            ranks.exchange_among(out, &peers)
+        } else {
+            self.to_all += u64::from(!self.dense);
+            ranks.exchange(out)
+        };
         self.w.times.exchange += t.elapsed();
         let mut records: Vec<&[f64]> = Vec::new();
         let mut states: Vec<KeyedState<L::State>> = Vec::new();
         let words = sphere_words::<L::State>();
-        for m in &back {
+        for m in back.iter().filter(|m| !m.is_empty()) {
             let ns = m[0] as usize;
             records.extend(m[1..1 + ns].chunks_exact(words));
             states.extend(m[1 + ns..].chunks_exact(2 + L::State::WORDS).map(unpack_state::<L::State>));
