@@ -75,13 +75,14 @@ for r in $(seq "$REPS"); do
     echo "[$r/$REPS] running sinter dem press on 2 MPI ranks x 1 thread ..." >&2
     mpirun --allow-run-as-root --oversubscribe -np 2 "$SINTER" dem press "$TMP/bench.toml" --threads 1 --out "$TMP/oursmpi" --json > "$TMP/oursmpi_$r.json"
   fi
+  # What two cores give this very workload now: two single-thread runs side by side, their
+  # summed rate over this repetition's single run (a guide to what 2 threads or 2 ranks can
+  # reach on this shared machine at this moment)
+  echo "[$r/$REPS] running two single-thread sinter dem press side by side ..." >&2
+  "$SINTER" dem press "$TMP/bench.toml" --threads 1 --out "$TMP/pairA" --json > "$TMP/pairA_$r.json" &
+  "$SINTER" dem press "$TMP/bench.toml" --threads 1 --out "$TMP/pairB" --json > "$TMP/pairB_$r.json"
+  wait
 done
-# What two cores give this very workload now: two single-thread runs side by side. Their summed
-# rate over the single run's bounds what 2 threads can reach on this (shared) machine.
-echo "running two single-thread sinter dem press side by side ..." >&2
-"$SINTER" dem press "$TMP/bench.toml" --threads 1 --out "$TMP/pairA" --json > "$TMP/pairA.json" &
-"$SINTER" dem press "$TMP/bench.toml" --threads 1 --out "$TMP/pairB" --json > "$TMP/pairB.json"
-wait
 
 python3 - "$TMP" $SKIP $MPI2 "$REPS" <<'PY'
 import json, re, sys, os, statistics
@@ -127,8 +128,10 @@ for k, rows in runs.items():
 print("sinter 2 threads / 1 thread: " + ratio("sinter 2 threads", "sinter 1 thread", "1.7"))
 if mpi2:
     print("sinter 2 ranks / 1 thread: " + ratio("sinter 2 ranks", "sinter 1 thread", "1.8"))
-pair = sum(json.load(open(os.path.join(tmp, "pair%s.json" % x)))["particle_steps_per_s"] for x in "AB")
-print("two 1-thread runs side by side / one alone (the last): %.3f (what the two cores gave this workload meanwhile)" % (pair / runs["sinter 1 thread"][-1][0]))
+side = [sum(json.load(open(os.path.join(tmp, "pair%s_%d.json" % (x, r))))["particle_steps_per_s"] for x in "AB") / one[0]
+        for r, one in zip(range(1, reps + 1), runs["sinter 1 thread"])]
+print("two 1-thread runs side by side / one alone: per repetition %s, median %.3f (what the two cores gave this workload meanwhile)"
+      % (" ".join("%.3f" % v for v in side), med(side)))
 if not skip:
     print("sinter 1 thread / LIGGGHTS 1 rank: " + ratio("sinter 1 thread", "LIGGGHTS 1 rank", "1.5"))
     print("sinter 2 threads / LIGGGHTS 1 rank: " + ratio("sinter 2 threads", "LIGGGHTS 1 rank", None))

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Side-by-side speed of sinterscale's MD engine and LAMMPS on the same cases, in one invocation.
 #   scripts/bench-md.sh [REPS]        (default 3 repetitions; env CASES="nial cu", THREADS="1 2",
-#                                     OMP=0 to skip LAMMPS's OpenMP runs)
+#                                     OMP=0 to skip LAMMPS's OpenMP runs, SIDE=0 to skip two of
+#                                     our single-thread runs side by side)
 # Installs LAMMPS with $SINTERSCALE_SHARED/tools/install-lammps.sh when it is not there yet.
 # Prints every run's atom-steps/s, the medians, and the ratios to LAMMPS (plain and -sf opt).
 set -euo pipefail
@@ -23,8 +24,10 @@ lammps_rate() { # input potential natoms steps [extra args]
   local out; out=$("$lmp" -var pot "$2" -in "$1" -log none "${@:5}")
   awk -v n="$3" -v s="$4" '/^Loop time of/ {printf "%.0f\n", n*s/$4}' <<<"$out"
 }
-ours_rate() { # config threads
-  (cd "$tmp" && "$OLDPWD/$sinter" md run "$OLDPWD/$1" --threads "$2" --json 2>/dev/null) |
+ours_rate() { # config threads [a directory under $tmp to run in]
+  local d="$tmp/${3:-.}"
+  mkdir -p "$d"
+  (cd "$d" && "$OLDPWD/$sinter" md run "$OLDPWD/$1" --threads "$2" --json 2>/dev/null) |
     python3 -c 'import json,sys; print(round(json.load(sys.stdin)["atom_steps_per_s"]))'
 }
 echo "machine: $(nproc) cores, $(uname -m); load average: $(cut -d' ' -f1-3 /proc/loadavg)"
@@ -53,6 +56,17 @@ for c in $cases; do
       [ -z "$first" ] && first=$x
       rates[pair$t]+="$(echo "$x/$first" | bc -l) "
     done
+    if [ "${SIDE:-1}" != 0 ]; then
+      # what the two cores give two independent single-thread runs at this moment, over one
+      # run alone (this repetition's first): the host's share of the 2-thread ratio (two
+      # processes hold two working sets in the shared L3 where two threads hold one, so it is
+      # a guide, not a bound)
+      ours_rate "$cfg" 1 side-a > "$tmp/side-a.rate" & ours_rate "$cfg" 1 side-b > "$tmp/side-b.rate"
+      wait
+      sa=$(cat "$tmp/side-a.rate"); sb=$(cat "$tmp/side-b.rate")
+      rates[side]+="$(echo "($sa+$sb)/$first" | bc -l) "
+      echo "$c rep $r sinterscale-1t twice side by side: $sa + $sb atom-steps/s"
+    fi
   done
   ml=$(tr ' ' '\n' <<<"${rates[lammps]}" | grep . | median)
   mo=$(tr ' ' '\n' <<<"${rates[opt]}" | grep . | median)
@@ -69,6 +83,10 @@ for c in $cases; do
     printf "   %-18s median of the per-repetition ratios to our first thread count: x%.3f\n" "sinterscale ${t}t" \
       "$(tr ' ' '\n' <<<"${rates[pair$t]}" | grep . | median)"
   done
+  if [ "${SIDE:-1}" != 0 ]; then
+    printf "   %-18s two 1-thread runs side by side over one alone, median of the repetitions: x%.3f (%s)\n" "sinterscale" \
+      "$(tr ' ' '\n' <<<"${rates[side]}" | grep . | median)" "$(for v in ${rates[side]}; do printf "%.3f " "$v"; done)"
+  fi
   if [ "${OMP:-1}" != 0 ]; then
     o1=$(tr ' ' '\n' <<<"${rates[omp1]}" | grep . | median)
     o2=$(tr ' ' '\n' <<<"${rates[omp2]}" | grep . | median)
