@@ -107,7 +107,7 @@ impl Ranks for WorldRanks {
             }
         });
     }
-    fn exchange_among(&self, out: Vec<Vec<f64>>, peers: &[usize]) -> Vec<Vec<f64>> {
+    fn exchange_among(&self, mut out: Vec<Vec<f64>>, peers: &[usize]) -> Vec<Vec<f64>> {
         // point to point with the peers alone: MPI_Isend to each, then a probed receive of each
         // (MPI_Mprobe and MPI_Mrecv: the receiver need not know the size), then the sends' wait
         assert_eq!(out.len(), self.size, "one message per rank");
@@ -116,8 +116,9 @@ impl Ranks for WorldRanks {
             out.iter().enumerate().all(|(d, m)| d == me || peers.contains(&d) || m.is_empty()),
             "rank {me}: a message to a rank that is not a peer"
         );
+        // this rank's own message (its spheres that stay) is moved, not copied
         let mut back = vec![Vec::new(); self.size];
-        back[me].clone_from(&out[me]);
+        back[me] = std::mem::take(&mut out[me]);
         let world = SimpleCommunicator::world();
         mpi::request::scope(|scope| {
             let sends: Vec<_> =

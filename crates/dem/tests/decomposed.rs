@@ -28,16 +28,28 @@ fn copy(w: &World<HertzMindlin>) -> World<HertzMindlin> {
 }
 
 /// A copy of `w` on each rank (the same input read by every rank) advanced by `chunks` calls of `steps` steps each on `size` thread ranks; every rank's
-/// world afterwards, and rank 0's statistics of each call.
-fn spread(w: &World<HertzMindlin>, size: usize, chunks: usize, steps: u64) -> (Vec<World<HertzMindlin>>, Vec<SpreadStats>) {
+/// world afterwards, and rank 0's statistics of each call. `keep`: one decomposition kept from
+/// chunk to chunk ([`Spread`], the whole world gathered after each, as a hot pressing runs), else
+/// a new one at each ([`run_spread`], as a cold pressing runs).
+fn spread(w: &World<HertzMindlin>, size: usize, chunks: usize, steps: u64, keep: bool) -> (Vec<World<HertzMindlin>>, Vec<SpreadStats>) {
     let team = Local::team(size);
     let out: Vec<(World<HertzMindlin>, Vec<SpreadStats>)> = std::thread::scope(|s| {
         let hs: Vec<_> = team
             .iter()
             .map(|r| {
                 s.spawn(move || {
-                    let mut mine = copy(w);
-                    let stats = (0..chunks).map(|_| run_spread(&mut mine, steps, r as &dyn Ranks)).collect();
+                    let (mut mine, mut kept) = (copy(w), Spread::new());
+                    let r = r as &dyn Ranks;
+                    let stats = (0..chunks)
+                        .map(|_| {
+                            if !keep {
+                                return run_spread(&mut mine, steps, r);
+                            }
+                            let st = kept.run(&mut mine, steps, r);
+                            kept.sync(&mut mine, r);
+                            st
+                        })
+                        .collect();
                     (mine, stats)
                 })
             })
@@ -112,7 +124,7 @@ fn the_ghosts_give_every_rank_the_whole_worlds_step() {
         let mut serial = copy(&base);
         serial.run(steps);
         for size in [2, 3, 4] {
-            let (worlds, stats) = spread(&base, size, 1, steps);
+            let (worlds, stats) = spread(&base, size, 1, steps, false);
             assert!(all_alike(&worlds), "{size} ranks hold different worlds");
             let w = &worlds[0];
             assert_eq!(w.particles.len(), serial.particles.len());
@@ -151,7 +163,7 @@ fn spheres_crossing_a_cut_keep_their_contact_history() {
     assert_eq!(cuts.dims, vec![2, 2]);
     let mut serial = copy(&start);
     serial.run(steps);
-    let (worlds, stats) = spread(&start, size, 1, steps);
+    let (worlds, stats) = spread(&start, size, 1, steps, false);
     let w = &worlds[0];
     assert!(stats[0].migrations >= 5 && stats[0].rebuilds >= 5, "{stats:?}");
     assert_eq!(stats[0].lost_states, 0);
@@ -191,7 +203,7 @@ fn migrations_go_to_the_touching_slabs_only() {
     assert_eq!(grid_for(&start, size).dims, vec![3], "3 slabs");
     let mut serial = copy(&start);
     serial.run(steps);
-    let (worlds, stats) = spread(&start, size, 1, steps);
+    let (worlds, stats) = spread(&start, size, 1, steps, false);
     let s = stats[0];
     println!("3 slabs, {steps} steps: {s:?}");
     assert_eq!(s.neighbours, 1, "the lowest slab touches the middle one only");
@@ -218,30 +230,8 @@ fn a_migration_beyond_the_touching_slabs_goes_to_every_rank() {
     assert_eq!(grid_for(&start, size).dims, vec![size], "slabs");
     let mut serial = copy(&start);
     serial.run(chunks as u64 * steps);
-    let team = Local::team(size);
-    let start = &start;
-    let out: Vec<(World<HertzMindlin>, Vec<SpreadStats>)> = std::thread::scope(|s| {
-        let hs: Vec<_> = team
-            .iter()
-            .map(|r| {
-                s.spawn(move || {
-                    let (mut w, mut spread) = (copy(start), Spread::new());
-                    let stats = (0..chunks)
-                        .map(|_| {
-                            let st = spread.run(&mut w, steps, r as &dyn Ranks);
-                            spread.sync(&mut w, r as &dyn Ranks);
-                            st
-                        })
-                        .collect();
-                    (w, stats)
-                })
-            })
-            .collect();
-        hs.into_iter().map(|h| h.join().unwrap()).collect()
-    });
-    let worlds: Vec<World<HertzMindlin>> = out.iter().map(|e| copy(&e.0)).collect();
+    let (worlds, stats) = spread(&start, size, chunks, steps, true);
     assert!(all_alike(&worlds), "ranks hold different worlds");
-    let stats = &out[0].1;
     let sum = |f: fn(&SpreadStats) -> u64| stats.iter().map(f).sum::<u64>();
     let (among, to_all, lost) = (sum(|s| s.migrations_among), sum(|s| s.migrations_to_all), sum(|s| s.lost_states));
     let w = &worlds[0];
@@ -349,7 +339,7 @@ fn a_non_finite_sphere_is_not_lost() {
     let i = by_id(&base, 7);
     base.particles.pos[i] = glam::DVec3::NAN;
     // the settling column rebuilds every ~70 steps: migrations happen
-    let (worlds, stats) = spread(&base, 2, 1, 500);
+    let (worlds, stats) = spread(&base, 2, 1, 500, false);
     assert!(stats[0].rebuilds >= 3, "{stats:?}");
     let w = &worlds[0];
     assert_eq!(w.particles.len(), 300);
@@ -362,7 +352,7 @@ fn one_rank_is_the_serial_engine() {
     let base = pressed();
     let mut serial = copy(&base);
     serial.run(500);
-    let (worlds, _) = spread(&base, 1, 1, 500);
+    let (worlds, _) = spread(&base, 1, 1, 500, false);
     assert_eq!(worlds[0].particles, serial.particles);
     assert_eq!(worlds[0].states_by_id(), serial.states_by_id());
 }

@@ -63,12 +63,11 @@ pub struct SpreadStats {
     /// bricks that touch its own); when every rank's is all the others, one all-to-all carries
     /// each step's messages.
     pub neighbours: usize,
-    /// Rebuilds whose migration of spheres and states went to the touching bricks only, not to
-    /// every rank (all ranks alike).
+    /// Migrations of spheres and states (at the rebuilds, and at a later chunk's start) that went
+    /// to the touching bricks only, not to every rank (all ranks alike).
     pub migrations_among: u64,
     /// Migrations that went to every rank where not every brick touches every other: a sphere
-    /// or state went beyond the touching bricks, as after the cuts moved (at a chunk's start
-    /// too; all ranks alike).
+    /// or state went beyond the touching bricks, as after the cuts moved (all ranks alike).
     pub migrations_to_all: u64,
 }
 
@@ -140,21 +139,23 @@ impl<L: ContactLaw + Clone> Spread<L> {
                 migrations_to_all: 0,
             };
         }
-        let (mut rank, f0) = match self.rank.take() {
+        // the migrations' transports are counted from before a later chunk's start (which may
+        // migrate), the rebuilds from after it
+        let (mut rank, (a0, f0)) = match self.rank.take() {
             None => {
                 if !w.flags().0 {
                     // forces at the start, as `run` computes them (every rank alike)
                     w.compute_forces();
                 }
-                (RankWorld::take(w, ranks), 0)
+                (RankWorld::take(w, ranks), (0, 0))
             }
             Some(mut r) => {
-                let f0 = r.to_all;
+                let before = (r.migrated_among, r.migrated_to_all);
                 r.restart(self.recut.take(), ranks);
-                (r, f0)
+                (r, before)
             }
         };
-        let (r0, m0, l0, a0) = (rank.rebuilds, rank.migrations, rank.w.lost_states, rank.among_rebuilds);
+        let (r0, m0, l0) = (rank.rebuilds, rank.migrations, rank.w.lost_states);
         for s in 0..nsteps {
             rank.step(ranks, s + 1 < nsteps);
         }
@@ -169,9 +170,9 @@ impl<L: ContactLaw + Clone> Spread<L> {
             migrations: over_ranks(0) as u64,
             lost_states: over_ranks(1) as u64,
             ghosts: rank.owned.iter().filter(|&&o| !o).count(),
-            neighbours: (0..ranks.size()).filter(|&d| !rank.send[d].is_empty() || !rank.recv[d].is_empty()).count(),
-            migrations_among: rank.among_rebuilds - a0,
-            migrations_to_all: rank.to_all - f0,
+            neighbours: (0..ranks.size()).filter(|&d| rank.touches(d)).count(),
+            migrations_among: rank.migrated_among - a0,
+            migrations_to_all: rank.migrated_to_all - f0,
         };
         w.rebuilds += stats.rebuilds;
         w.lost_states += stats.lost_states;
@@ -299,10 +300,10 @@ struct RankWorld<L: ContactLaw> {
     uncounted: Vec<u32>,
     rebuilds: u64,
     migrations: u64,
-    /// Rebuilds whose migration went to the touching bricks only.
-    among_rebuilds: u64,
-    /// Migrations to every rank while not every brick touches every other.
-    to_all: u64,
+    /// Migrations to the touching bricks only, and to every rank while not every brick touches
+    /// every other ([`SpreadStats`]).
+    migrated_among: u64,
+    migrated_to_all: u64,
     /// A rebuild is due at the next step: an owner's sphere drifted beyond the list's trigger (any
     /// rank's, from the last forward message).
     rebuild_due: bool,
@@ -360,8 +361,8 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             uncounted: Vec::new(),
             rebuilds: 0,
             migrations: 0,
-            among_rebuilds: 0,
-            to_all: 0,
+            migrated_among: 0,
+            migrated_to_all: 0,
             rebuild_due: false,
             forward_buffers: ForwardBuffers::default(),
             dense: true,
@@ -413,6 +414,12 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             self.apply(total);
         }
         self.rebuild_due = far || self.rebuild_due;
+    }
+
+    /// Whether rank `d`'s brick touches this one: each step's forward messages go to it or come
+    /// from it (since the forward counts agree pairwise, the relation holds both ways).
+    fn touches(&self, d: usize) -> bool {
+        !self.send[d].is_empty() || !self.recv[d].is_empty()
     }
 
     /// Whether sphere i is rank `d`'s: owned, or a ghost there.
@@ -575,9 +582,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         let p = &self.w.particles;
         let mut spheres: Vec<Vec<f64>> = vec![Vec::new(); size];
         let mut keyed: Vec<Vec<f64>> = vec![Vec::new(); size];
-        // the ranks each step's messages go to and come from (the touching bricks; the relation
-        // holds both ways, as the forward counts agree pairwise)
-        let peer: Vec<bool> = (0..size).map(|d| d != me && (!self.send[d].is_empty() || !self.recv[d].is_empty())).collect();
+        let peer: Vec<bool> = (0..size).map(|d| self.touches(d)).collect();
         let mut beyond = false;
         for i in (0..p.len()).filter(|&i| self.owned[i]) {
             let x = p.pos[i];
@@ -615,11 +620,11 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             .collect();
         let t = Instant::now();
         let back = if among {
-            self.among_rebuilds += 1;
+            self.migrated_among += 1;
             let peers: Vec<usize> = (0..size).filter(|&d| peer[d]).collect();
             ranks.exchange_among(out, &peers)
         } else {
-            self.to_all += u64::from(!self.dense);
+            self.migrated_to_all += u64::from(!self.dense);
             ranks.exchange(out)
         };
         self.w.times.exchange += t.elapsed();
