@@ -16,7 +16,7 @@ set -euo pipefail
 a=$(realpath "$1"); b=$(realpath "$2"); reps=$3; shift 4
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
-median() { sort -g | awk '{v[NR]=$1} END {print (NR%2) ? v[(NR+1)/2] : (v[NR/2]+v[NR/2+1])/2}'; }
+median() { sort -g | awk '{v[NR]=$1} END {printf "%.6f\n", (NR%2) ? v[(NR+1)/2] : (v[NR/2]+v[NR/2+1])/2}'; }
 one() { # BIN LABEL REP ARGS... -> "wall rate" (rate "-" without a JSON rate)
   local bin=$1 label=$2 d="$tmp/$2-$3" t0 t1 out rate
   shift 3
@@ -46,3 +46,4 @@ if [ "${rates_a[0]}" != "-" ]; then
 else
   printf "median of the per-pair ratios A/B (wall times, B faster when above 1): x%.3f\n" "$(printf '%s\n' "${ratios[@]}" | median)"
 fi
+echo "the per-pair ratios: $(python3 "$(dirname "$0")/median_interval.py" "${ratios[@]}")"

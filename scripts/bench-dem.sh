@@ -84,9 +84,11 @@ for r in $(seq "$REPS"); do
   wait
 done
 
-python3 - "$TMP" $SKIP $MPI2 "$REPS" <<'PY'
+python3 - "$TMP" $SKIP $MPI2 "$REPS" "$ROOT/scripts" <<'PY'
 import json, re, sys, os, statistics
 tmp, skip, mpi2, reps = sys.argv[1], sys.argv[2] == "1", sys.argv[3] == "1", int(sys.argv[4])
+sys.path.insert(0, sys.argv[5])
+from median_interval import describe
 med = statistics.median
 rows = []
 def liggghts(d):
@@ -118,7 +120,7 @@ rate = lambda k: med(x[0] for x in runs[k])
 def ratio(a, b, target):
     """median of the rates' ratio, and the median of the per-repetition ratios"""
     per = [x[0] / y[0] for x, y in zip(runs[a], runs[b])]
-    extra = "" if reps == 1 else "; per repetition %s, median %.3f" % (" ".join("%.3f" % p for p in per), med(per))
+    extra = "" if reps == 1 else "; per repetition %s, %s" % (" ".join("%.3f" % p for p in per), describe(per))
     return "%.3f%s%s" % (rate(a) / rate(b), " (target >= %s)" % target if target else "", extra)
 title = "particle-steps/s" if reps == 1 else "median steps/s"
 print("%-20s %16s %12s %18s %14s" % ("code", title, "wall [s]", "final punch [um]", "P [MPa]"))
@@ -130,8 +132,8 @@ if mpi2:
     print("sinter 2 ranks / 1 thread: " + ratio("sinter 2 ranks", "sinter 1 thread", "1.8"))
 side = [sum(json.load(open(os.path.join(tmp, "pair%s_%d.json" % (x, r))))["particle_steps_per_s"] for x in "AB") / one[0]
         for r, one in zip(range(1, reps + 1), runs["sinter 1 thread"])]
-print("two 1-thread runs side by side / one alone: per repetition %s, median %.3f (what the two cores gave this workload meanwhile)"
-      % (" ".join("%.3f" % v for v in side), med(side)))
+print("two 1-thread runs side by side / one alone: per repetition %s, %s (what the two cores gave this workload meanwhile)"
+      % (" ".join("%.3f" % v for v in side), describe(side)))
 if not skip:
     print("sinter 1 thread / LIGGGHTS 1 rank: " + ratio("sinter 1 thread", "LIGGGHTS 1 rank", "1.5"))
     print("sinter 2 threads / LIGGGHTS 1 rank: " + ratio("sinter 2 threads", "LIGGGHTS 1 rank", None))

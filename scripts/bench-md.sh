@@ -19,7 +19,7 @@ cases=${CASES:-"nial cu"}
 threads=${THREADS:-"1 2"}
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
-median() { sort -g | awk '{a[NR]=$1} END {print (NR%2) ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2}'; }
+median() { sort -g | awk '{a[NR]=$1} END {printf "%.6f\n", (NR%2) ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2}'; }
 lammps_rate() { # input potential natoms steps [extra args]
   local out; out=$("$lmp" -var pot "$2" -in "$1" -log none "${@:5}")
   awk -v n="$3" -v s="$4" '/^Loop time of/ {printf "%.0f\n", n*s/$4}' <<<"$out"
@@ -82,10 +82,15 @@ for c in $cases; do
   for t in $threads; do
     printf "   %-18s median of the per-repetition ratios to our first thread count: x%.3f\n" "sinterscale ${t}t" \
       "$(tr ' ' '\n' <<<"${rates[pair$t]}" | grep . | median)"
+    if [ "$t" != "${threads%% *}" ]; then
+      printf "   %-18s per repetition %s: %s\n" "" \
+        "$(for v in ${rates[pair$t]}; do printf "%.3f " "$v"; done)" "$(python3 scripts/median_interval.py ${rates[pair$t]})"
+    fi
   done
   if [ "${SIDE:-1}" != 0 ]; then
-    printf "   %-18s two 1-thread runs side by side over one alone, median of the repetitions: x%.3f (%s)\n" "sinterscale" \
-      "$(tr ' ' '\n' <<<"${rates[side]}" | grep . | median)" "$(for v in ${rates[side]}; do printf "%.3f " "$v"; done)"
+    printf "   %-18s two 1-thread runs side by side over one alone, median of the repetitions: x%.3f (%s); %s\n" "sinterscale" \
+      "$(tr ' ' '\n' <<<"${rates[side]}" | grep . | median)" "$(for v in ${rates[side]}; do printf "%.3f " "$v"; done)" \
+      "$(python3 scripts/median_interval.py ${rates[side]})"
   fi
   if [ "${OMP:-1}" != 0 ]; then
     o1=$(tr ' ' '\n' <<<"${rates[omp1]}" | grep . | median)
