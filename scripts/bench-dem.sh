@@ -10,7 +10,8 @@
 #
 #   scripts/bench-dem.sh [--mpi2] [--skip-liggghts] [--reps N]
 # --reps N repeats the LIGGGHTS, 1-thread and 2-thread runs N times, interleaved, and prints the
-# medians of the rates and of the per-repetition ratios (shared machines are noisy: use N >= 3).
+# medians of the rates and of the per-repetition ratios (shared machines are noisy: use N >= 3),
+# and from N = 5 an interval for the median of each per-repetition ratio (median_interval.py).
 # Needs: liggghts (apt-get install -y liggghts), python3, cargo. About 2 minutes per repetition.
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)

@@ -4,7 +4,8 @@
 #                                     OMP=0 to skip LAMMPS's OpenMP runs, SIDE=0 to skip two of
 #                                     our single-thread runs side by side)
 # Installs LAMMPS with $SINTERSCALE_SHARED/tools/install-lammps.sh when it is not there yet.
-# Prints every run's atom-steps/s, the medians, and the ratios to LAMMPS (plain and -sf opt).
+# Prints every run's atom-steps/s, the medians, and the ratios to LAMMPS (plain and -sf opt); from
+# 5 repetitions on, an interval for the median of the per-repetition ratios (median_interval.py).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 reps=${1:-3}
