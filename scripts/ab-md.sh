@@ -42,8 +42,8 @@ printf "A %s\nB %s\n" "$a" "$b"
 printf "median wall: A %.2f s, B %.2f s\n" "$(printf '%s\n' "${walls_a[@]}" | median)" "$(printf '%s\n' "${walls_b[@]}" | median)"
 if [ "${rates_a[0]}" != "-" ]; then
   printf "median atom-steps/s: A %.0f, B %.0f\n" "$(printf '%s\n' "${rates_a[@]}" | median)" "$(printf '%s\n' "${rates_b[@]}" | median)"
-  printf "median of the per-pair ratios B/A (rates): x%.3f\n" "$(printf '%s\n' "${ratios[@]}" | median)"
+  what="B/A (rates)"
 else
-  printf "median of the per-pair ratios A/B (wall times, B faster when above 1): x%.3f\n" "$(printf '%s\n' "${ratios[@]}" | median)"
+  what="A/B (wall times, B faster when above 1)"
 fi
-echo "the per-pair ratios: $(python3 "$(dirname "$0")/median_interval.py" "${ratios[@]}")"
+echo "the per-pair ratios $what: $(python3 "$(dirname "$0")/median_interval.py" "${ratios[@]}")"

@@ -81,17 +81,14 @@ for c in $cases; do
       "sinterscale ${t}t" "$m" "$(echo "$m/$ml" | bc -l)" "$(echo "$m/$mo" | bc -l)" "$(echo "$m/$m1" | bc -l)"
   done
   for t in $threads; do
-    printf "   %-18s median of the per-repetition ratios to our first thread count: x%.3f\n" "sinterscale ${t}t" \
-      "$(tr ' ' '\n' <<<"${rates[pair$t]}" | grep . | median)"
-    if [ "$t" != "${threads%% *}" ]; then
-      printf "   %-18s per repetition %s: %s\n" "" \
-        "$(for v in ${rates[pair$t]}; do printf "%.3f " "$v"; done)" "$(python3 scripts/median_interval.py ${rates[pair$t]})"
-    fi
+    # against the first thread count itself the ratio is 1
+    if [ "$t" = "${threads%% *}" ]; then continue; fi
+    printf "   %-18s per-repetition ratios to our first thread count (%s): %s\n" "sinterscale ${t}t" \
+      "$(for v in ${rates[pair$t]}; do printf "%.3f " "$v"; done)" "$(python3 scripts/median_interval.py ${rates[pair$t]})"
   done
   if [ "${SIDE:-1}" != 0 ]; then
-    printf "   %-18s two 1-thread runs side by side over one alone, median of the repetitions: x%.3f (%s); %s\n" "sinterscale" \
-      "$(tr ' ' '\n' <<<"${rates[side]}" | grep . | median)" "$(for v in ${rates[side]}; do printf "%.3f " "$v"; done)" \
-      "$(python3 scripts/median_interval.py ${rates[side]})"
+    printf "   %-18s two 1-thread runs side by side over one alone (%s): %s\n" "sinterscale" \
+      "$(for v in ${rates[side]}; do printf "%.3f " "$v"; done)" "$(python3 scripts/median_interval.py ${rates[side]})"
   fi
   if [ "${OMP:-1}" != 0 ]; then
     o1=$(tr ' ' '\n' <<<"${rates[omp1]}" | grep . | median)

@@ -17,6 +17,7 @@ Checked by simulation (`--check`): 20,000 sets of 5 and of 9 draws from a skewed
 """
 import math
 import random
+import statistics
 import sys
 
 LEVEL = 0.90
@@ -34,15 +35,9 @@ def interval(xs, level=LEVEL):
     return best
 
 
-def median(xs):
-    xs = sorted(xs)
-    n = len(xs)
-    return xs[n // 2] if n % 2 else 0.5 * (xs[n // 2 - 1] + xs[n // 2])
-
-
 def describe(xs, fmt="%.3f"):
     """One line: the median and its interval (or why there is none)."""
-    m = fmt % median(xs)
+    m = fmt % statistics.median(xs)
     iv = interval(xs)
     if iv is None:
         return "median %s (under 5 repetitions: no %d %% interval)" % (m, round(LEVEL * 100))
