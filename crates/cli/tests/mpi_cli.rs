@@ -373,13 +373,29 @@ fn two_ranks_press_as_one_does() {
 /// be theirs byte for byte.
 #[test]
 fn three_slabs_message_only_the_slabs_they_touch() {
+    mpi_ranks_press_as_thread_ranks_do(3);
+}
+
+/// Two slabs of the same pressing: each step's pairs without a ghost are evaluated while the
+/// step before's message travels (MPI_Isend and MPI_Irecv around them,
+/// `Ranks::exchange_into_while`), where thread ranks evaluate them first and exchange after.
+/// The pairs' results do not depend on when they are evaluated, so `press.csv` must be the
+/// thread ranks' byte for byte.
+#[test]
+fn two_slabs_evaluate_their_own_pairs_while_the_message_travels() {
+    mpi_ranks_press_as_thread_ranks_do(2);
+}
+
+/// `examples/mpi/press.toml` under `mpirun -np N` and on N ranks that are threads of this
+/// process: the same `press.csv`, byte for byte.
+fn mpi_ranks_press_as_thread_ranks_do(np: usize) {
     use sinterscale_core::ranks::{Local, Ranks};
     use sinterscale_dem::process::press;
     let (a, b) = twins(&[]);
     let cfg = example("press.toml");
-    let (ok, _, err) = mpirun(3, &["dem", "press", &cfg, "--threads", "1", "--out", "out", "--json"], a.path());
-    assert!(ok, "3 ranks: {err}");
-    let team = Local::team(3);
+    let (ok, _, err) = mpirun(np, &["dem", "press", &cfg, "--threads", "1", "--out", "out", "--json"], a.path());
+    assert!(ok, "{np} ranks: {err}");
+    let team = Local::team(np);
     let out = b.path().join("out");
     std::thread::scope(|sc| {
         let hs: Vec<_> = team

@@ -356,3 +356,49 @@ fn one_rank_is_the_serial_engine() {
     assert_eq!(worlds[0].particles, serial.particles);
     assert_eq!(worlds[0].states_by_id(), serial.states_by_id());
 }
+
+/// The pairs without a ghost, evaluated while the step before's message travels (a die's
+/// window, `Spread::set_overlap`), give the same world bit for bit as when every pair waits for
+/// the message: each pair's result depends on its two spheres, which the window's are this
+/// rank's own and already at the step's positions. The pressed column over 3,000 steps on 2
+/// slabs, in two chunks (a later chunk's start too), with its rebuilds; no step used a list a
+/// sphere had outrun (the rebuild decided one step ahead). This narrow column's slabs hold 150
+/// spheres and 66 ghosts each, so the window is 0.42 of the pairs (measured; 0.82-0.94 on the
+/// 1,900-sphere LIGGGHTS benchmark's slabs).
+#[test]
+fn the_pairs_evaluated_while_the_message_travels_change_nothing() {
+    let base = pressed();
+    let run = |overlap: bool| {
+        let team = Local::team(2);
+        let out: Vec<(World<HertzMindlin>, Vec<SpreadStats>)> = std::thread::scope(|s| {
+            let hs: Vec<_> = team
+                .iter()
+                .map(|r| {
+                    let base = &base;
+                    s.spawn(move || {
+                        let (mut mine, mut kept) = (copy(base), Spread::new());
+                        kept.set_overlap(overlap);
+                        let r = r as &dyn Ranks;
+                        let stats: Vec<SpreadStats> = (0..2).map(|_| kept.run(&mut mine, 1500, r)).collect();
+                        kept.sync(&mut mine, r);
+                        (mine, stats)
+                    })
+                })
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        out.into_iter().next().unwrap()
+    };
+    let (with, stats) = run(true);
+    let (without, stats_without) = run(false);
+    assert_eq!(with.particles, without.particles);
+    assert_eq!(with.states_by_id(), without.states_by_id());
+    let sum = |st: &[SpreadStats], f: fn(&SpreadStats) -> u64| st.iter().map(f).sum::<u64>();
+    assert!(sum(&stats, |s| s.rebuilds) >= 2, "{stats:?}");
+    assert_eq!(sum(&stats, |s| s.rebuilds), sum(&stats_without, |s| s.rebuilds));
+    assert_eq!(sum(&stats, |s| s.dangerous_steps), 0);
+    assert_eq!(sum(&stats_without, |s| s.pairs_ahead), 0);
+    let share = sum(&stats, |s| s.pairs_ahead) as f64 / sum(&stats, |s| s.pairs) as f64;
+    eprintln!("rank 0: {share:.3} of the pairs evaluated while a message travelled; {stats:?}");
+    assert!(share > 0.3, "{share}");
+}
