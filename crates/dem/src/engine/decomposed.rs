@@ -15,7 +15,11 @@
 //!    then one message to each neighbour (forward communication): the ghosts' new positions,
 //!    velocities and angular velocities, the rank's share of the punch force (summed over the
 //!    ranks in rank order), and whether one of its spheres drifted far enough for a rebuild
-//!    (only owners watch: a ghost's reference position is NaN);
+//!    (only owners watch: a ghost's reference position is NaN). In a die the rebuild is decided
+//!    one step ahead (at skin/2 less twice the largest step a sphere made), so that every rank
+//!    knows before the message leaves that the next step keeps the list: while it travels, the
+//!    rank evaluates the next step's pairs that hold no ghost (the longest such run of its list,
+//!    most of it once its spheres are sorted along the cut), and after it the rest;
 //! 3. a periodic cell (the RVE's box) is cut along its longest edge (and others: [`Grid`]), the first and last slabs
 //!    neighbours across the box's face ([`Grid::even_periodic`]); each rank world holds the whole
 //!    box, and moves it alike from the stress summed over the ranks in the forward message (each
@@ -335,8 +339,9 @@ struct RankWorld<L: ContactLaw> {
     /// every other ([`SpreadStats`]).
     migrated_among: u64,
     migrated_to_all: u64,
-    /// A rebuild is due at the next step: an owner's sphere drifted beyond the list's trigger (any
-    /// rank's, from the last forward message).
+    /// A rebuild is due at the next step: decided a step ahead (a die: [`RankWorld::rebuild_next`]
+    /// of the step before), or an owner's sphere drifted beyond the list's trigger (any rank's,
+    /// from the last forward message) where no window was evaluated ahead.
     rebuild_due: bool,
     /// A die's rebuild is due at the step after the next: a sphere drifted beyond the early
     /// trigger (skin/2 less twice the largest step a sphere made), any rank's. Decided one step
@@ -382,6 +387,10 @@ struct ForwardBuffers {
 /// (the list must be rebuilt before the next pairs), and one beyond the early trigger.
 const FAR: u8 = 1;
 const EARLY: u8 = 2;
+
+fn flag_bits(far: bool, early: bool) -> u8 {
+    (if far { FAR } else { 0 }) | (if early { EARLY } else { 0 })
+}
 
 /// Words at the head of every forward message: the flags ([`FAR`], [`EARLY`]), then the rank's sums
 /// (the punch's reaction, the box's virial xx, yy, zz, xy, xz, yz).
@@ -499,7 +508,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         self.step2 = (0..p.len()).filter(|&i| self.owned[i]).map(|i| (dt * p.vel[i]).length_squared()).fold(0.0, f64::max);
         let early2 = self.early_trigger2();
         let early = self.w.cell.is_none() && (0..p.len()).any(|i| (p.pos[i] - self.w.ref_pos[i]).length_squared() > early2);
-        u8::from(self.w.flags().1) * FAR | u8::from(early) * EARLY
+        flag_bits(self.w.flags().1, early)
     }
 
     /// The early trigger, squared: skin/2 less twice the largest step of the last drift.
@@ -591,7 +600,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         // the punch's reaction and the box's virial: the rank's shares, then every rank's in rank
         // order
         let mine = self.sums();
-        let flags = u8::from(self.w.flags().1) * FAR | u8::from(self.w.drift.early && continue_step) * EARLY;
+        let flags = flag_bits(self.w.flags().1, self.w.drift.early && continue_step);
         // the ghosts' kinematics after every step, the last one's too: a later chunk may evaluate
         // forces before it steps (after an expansion), and the damping reads the ghosts'
         // velocities (without them the thermal cycle drifted from one rank's by 3e-5 in density)
@@ -657,7 +666,11 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         f.recv_counts.extend(self.recv.iter().map(|l| in_message + words * l.len()));
         let mut busy = std::time::Duration::ZERO;
         let t = Instant::now();
-        let heads = if self.dense {
+        let heads = if self.dense && !self.overlap {
+            // (the same on every rank)
+            ranks.exchange_into(&f.send, &f.send_counts, &mut f.recv, &f.recv_counts);
+            Vec::new()
+        } else if self.dense {
             // every rank the same call, with work or without (the transport is the same)
             let (w, window) = (&mut self.w, self.window.clone());
             let mut ctx = w.context();
