@@ -65,14 +65,47 @@ impl Ranks for WorldRanks {
         SimpleCommunicator::world().all_to_all_varcount_into(&sp, &mut rp);
     }
     fn exchange_among_into(&self, send: &[f64], send_counts: &[usize], recv: &mut Vec<f64>, recv_counts: &[usize]) {
-        // point to point with the ranks of nonzero counts only: a brick's neighbours, not every
-        // rank of the job
-        self.point_to_point(send, send_counts, recv, recv_counts, AMONG_TAG, &mut || {});
-    }
-    fn exchange_into_while(&self, send: &[f64], send_counts: &[usize], recv: &mut Vec<f64>, recv_counts: &[usize], work: &mut dyn FnMut()) {
-        // the same messages as the all-to-all, point to point, so that the work runs between
-        // their start and their end
-        self.point_to_point(send, send_counts, recv, recv_counts, WHILE_TAG, work);
+        // point to point (MPI_Irecv and MPI_Isend, then MPI_Waitall) with the ranks of nonzero
+        // counts only: a brick's neighbours, not every rank of the job
+        assert_eq!(send_counts.len(), self.size, "one count per rank");
+        assert_eq!(recv_counts.len(), self.size, "one count per rank");
+        recv.clear();
+        recv.resize(recv_counts.iter().sum(), 0.0);
+        let me = self.rank;
+        let mut sends: Vec<&[f64]> = Vec::with_capacity(self.size);
+        let mut rest = send;
+        for &n in send_counts {
+            let (m, r) = rest.split_at(n);
+            sends.push(m);
+            rest = r;
+        }
+        let mut recvs: Vec<&mut [f64]> = Vec::with_capacity(self.size);
+        let mut rest = &mut recv[..];
+        for &n in recv_counts {
+            let (m, r) = rest.split_at_mut(n);
+            recvs.push(m);
+            rest = r;
+        }
+        if send_counts[me] == recv_counts[me] {
+            recvs[me].copy_from_slice(sends[me]);
+        }
+        let world = SimpleCommunicator::world();
+        mpi::request::scope(|scope| {
+            let mut pending = Vec::with_capacity(2 * self.size);
+            for (r, buf) in recvs.into_iter().enumerate() {
+                if r != me && !buf.is_empty() {
+                    pending.push(world.process_at_rank(r as i32).immediate_receive_into_with_tag(scope, buf, AMONG_TAG));
+                }
+            }
+            for (r, buf) in sends.iter().enumerate() {
+                if r != me && !buf.is_empty() {
+                    pending.push(world.process_at_rank(r as i32).immediate_send_with_tag(scope, *buf, AMONG_TAG));
+                }
+            }
+            for q in pending {
+                q.wait();
+            }
+        });
     }
     fn exchange_among(&self, mut out: Vec<Vec<f64>>, peers: &[usize]) -> Vec<Vec<f64>> {
         // point to point with the peers alone: MPI_Isend to each, then a probed receive of each
@@ -121,69 +154,11 @@ impl Ranks for WorldRanks {
     }
 }
 
-impl WorldRanks {
-    /// MPI_Irecv and MPI_Isend with the ranks of nonzero counts, then `work`, then MPI_Waitall.
-    /// Under the eager limit (raised for shared memory: [`shared_memory_eager_limit`]) a send is
-    /// copied out at once, so a partner late by up to the work's length costs no wait.
-    fn point_to_point(
-        &self,
-        send: &[f64],
-        send_counts: &[usize],
-        recv: &mut Vec<f64>,
-        recv_counts: &[usize],
-        tag: mpi::Tag,
-        work: &mut dyn FnMut(),
-    ) {
-        assert_eq!(send_counts.len(), self.size, "one count per rank");
-        assert_eq!(recv_counts.len(), self.size, "one count per rank");
-        recv.clear();
-        recv.resize(recv_counts.iter().sum(), 0.0);
-        let me = self.rank;
-        let mut sends: Vec<&[f64]> = Vec::with_capacity(self.size);
-        let mut rest = send;
-        for &n in send_counts {
-            let (m, r) = rest.split_at(n);
-            sends.push(m);
-            rest = r;
-        }
-        let mut recvs: Vec<&mut [f64]> = Vec::with_capacity(self.size);
-        let mut rest = &mut recv[..];
-        for &n in recv_counts {
-            let (m, r) = rest.split_at_mut(n);
-            recvs.push(m);
-            rest = r;
-        }
-        if send_counts[me] == recv_counts[me] {
-            recvs[me].copy_from_slice(sends[me]);
-        }
-        let world = SimpleCommunicator::world();
-        mpi::request::scope(|scope| {
-            let mut pending = Vec::with_capacity(2 * self.size);
-            for (r, buf) in recvs.into_iter().enumerate() {
-                if r != me && !buf.is_empty() {
-                    pending.push(world.process_at_rank(r as i32).immediate_receive_into_with_tag(scope, buf, tag));
-                }
-            }
-            for (r, buf) in sends.iter().enumerate() {
-                if r != me && !buf.is_empty() {
-                    pending.push(world.process_at_rank(r as i32).immediate_send_with_tag(scope, *buf, tag));
-                }
-            }
-            work();
-            for q in pending {
-                q.wait();
-            }
-        });
-    }
-}
-
 /// The tag of [`Ranks::exchange_among_into`]'s messages (MPI matches them in order per pair of
 /// ranks and tag, and every rank makes the same calls in the same order).
 const AMONG_TAG: mpi::Tag = 19;
 /// The tag of [`Ranks::exchange_among`]'s messages (a decomposed run's migrations).
 const MIGRATE_TAG: mpi::Tag = 20;
-/// The tag of the forward messages that travel while work is done ([`Ranks::exchange_into_while`]).
-const WHILE_TAG: mpi::Tag = 21;
 
 /// Where each rank's words start in a buffer of messages back to back.
 fn displacements(counts: &[Count]) -> Vec<Count> {

@@ -376,13 +376,11 @@ fn three_slabs_message_only_the_slabs_they_touch() {
     mpi_ranks_press_as_thread_ranks_do(3);
 }
 
-/// Two slabs of the same pressing: each step's pairs without a ghost are evaluated while the
-/// step before's message travels (MPI_Isend and MPI_Irecv around them,
-/// `Ranks::exchange_into_while`), where thread ranks evaluate them first and exchange after.
-/// The pairs' results do not depend on when they are evaluated, so `press.csv` must be the
-/// thread ranks' byte for byte.
+/// Two slabs of the same pressing, where each brick touches the other: each step's heads and
+/// kinematics go in one MPI_Alltoallv. The thread ranks add the same sums in the same order, so
+/// `press.csv` must be theirs byte for byte here too.
 #[test]
-fn two_slabs_evaluate_their_own_pairs_while_the_message_travels() {
+fn two_slabs_press_as_two_thread_ranks_do() {
     mpi_ranks_press_as_thread_ranks_do(2);
 }
 

@@ -55,16 +55,6 @@ pub trait Ranks: Send + Sync {
         }
     }
 
-    /// [`Ranks::exchange_into`], with `work` done while the messages travel: a transport may
-    /// start the exchange, do the work, then finish it, so that a partner late by up to the
-    /// work's length costs no wait. `work` must neither read nor write the buffers nor depend on
-    /// the messages. Every rank calls it at the same point (with work or without). The default
-    /// does the work, then the exchange.
-    fn exchange_into_while(&self, send: &[f64], send_counts: &[usize], recv: &mut Vec<f64>, recv_counts: &[usize], work: &mut dyn FnMut()) {
-        work();
-        self.exchange_into(send, send_counts, recv, recv_counts);
-    }
-
     /// [`Ranks::exchange_into`] where only the ranks with words to exchange meet: a zero count
     /// means no message at all (not an empty one), so each rank talks only to the ranks whose
     /// counts to it or from it are not zero (a decomposed run's bricks that touch). Every rank

@@ -15,11 +15,7 @@
 //!    then one message to each neighbour (forward communication): the ghosts' new positions,
 //!    velocities and angular velocities, the rank's share of the punch force (summed over the
 //!    ranks in rank order), and whether one of its spheres drifted far enough for a rebuild
-//!    (only owners watch: a ghost's reference position is NaN). In a die the rebuild is decided
-//!    one step ahead (at skin/2 less twice the largest step a sphere made), so that every rank
-//!    knows before the message leaves that the next step keeps the list: while it travels, the
-//!    rank evaluates the next step's pairs that hold no ghost (the longest such run of its list,
-//!    most of it once its spheres are sorted along the cut), and after it the rest;
+//!    (only owners watch: a ghost's reference position is NaN);
 //! 3. a periodic cell (the RVE's box) is cut along its longest edge (and others: [`Grid`]), the first and last slabs
 //!    neighbours across the box's face ([`Grid::even_periodic`]); each rank world holds the whole
 //!    box, and moves it alike from the stress summed over the ranks in the forward message (each
@@ -73,15 +69,6 @@ pub struct SpreadStats {
     /// Migrations that went to every rank where not every brick touches every other: a sphere
     /// or state went beyond the touching bricks, as after the cuts moved (all ranks alike).
     pub migrations_to_all: u64,
-    /// Steps whose pairs were evaluated while a sphere had drifted beyond skin/2 since the last
-    /// build, a contact possibly missed (LAMMPS's "dangerous builds"; all ranks alike). A die's
-    /// rebuild is decided one step ahead, at skin/2 less twice the largest step: this stays 0
-    /// unless a sphere's step more than doubles from one step to the next.
-    pub dangerous_steps: u64,
-    /// Pairs evaluated while the step's forward message travelled (this rank's window, summed
-    /// over the steps), and pairs evaluated in all.
-    pub pairs_ahead: u64,
-    pub pairs: u64,
 }
 
 /// Advances the whole world `w` (the same on every rank) by `nsteps` steps spread over `ranks`;
@@ -115,9 +102,6 @@ pub struct Spread<L: ContactLaw> {
     synced: bool,
     /// Cuts placed again at the last sync, for the next chunk.
     recut: Option<Grid>,
-    /// Whether a die's steps evaluate their window of pairs while the step before's message
-    /// travels ([`Spread::set_overlap`]).
-    overlap: bool,
 }
 
 impl<L: ContactLaw + Clone> Default for Spread<L> {
@@ -128,18 +112,7 @@ impl<L: ContactLaw + Clone> Default for Spread<L> {
 
 impl<L: ContactLaw + Clone> Spread<L> {
     pub fn new() -> Self {
-        Spread { rank: None, synced: true, recut: None, overlap: true }
-    }
-
-    /// Whether a die's steps evaluate the pairs without a ghost (most of a slab's) while the
-    /// step before's forward message travels, so that a partner late by up to their time costs
-    /// no wait (on by default). The results are the same either way, bit for bit: each pair's
-    /// result depends on its two spheres alone, whenever it is evaluated.
-    pub fn set_overlap(&mut self, on: bool) {
-        self.overlap = on;
-        if let Some(r) = self.rank.as_mut() {
-            r.overlap = on;
-        }
+        Spread { rank: None, synced: true, recut: None }
     }
 
     /// Makes the change `op` on the whole world and on this rank's world alike.
@@ -164,9 +137,6 @@ impl<L: ContactLaw + Clone> Spread<L> {
                 neighbours: 0,
                 migrations_among: 0,
                 migrations_to_all: 0,
-                dangerous_steps: 0,
-                pairs_ahead: 0,
-                pairs: 0,
             };
         }
         // the migrations' transports are counted from before a later chunk's start (which may
@@ -177,7 +147,7 @@ impl<L: ContactLaw + Clone> Spread<L> {
                     // forces at the start, as `run` computes them (every rank alike)
                     w.compute_forces();
                 }
-                (RankWorld::take(w, ranks, self.overlap), (0, 0))
+                (RankWorld::take(w, ranks), (0, 0))
             }
             Some(mut r) => {
                 let before = (r.migrated_among, r.migrated_to_all);
@@ -185,8 +155,7 @@ impl<L: ContactLaw + Clone> Spread<L> {
                 (r, before)
             }
         };
-        let (r0, m0, l0, d0) = (rank.rebuilds, rank.migrations, rank.w.lost_states, rank.dangerous);
-        let (q0, p0) = (rank.pairs_ahead, rank.pairs);
+        let (r0, m0, l0) = (rank.rebuilds, rank.migrations, rank.w.lost_states);
         for s in 0..nsteps {
             rank.step(ranks, s + 1 < nsteps);
         }
@@ -204,13 +173,9 @@ impl<L: ContactLaw + Clone> Spread<L> {
             neighbours: (0..ranks.size()).filter(|&d| rank.touches(d)).count(),
             migrations_among: rank.migrated_among - a0,
             migrations_to_all: rank.migrated_to_all - f0,
-            dangerous_steps: rank.dangerous - d0,
-            pairs_ahead: rank.pairs_ahead - q0,
-            pairs: rank.pairs - p0,
         };
         w.rebuilds += stats.rebuilds;
         w.lost_states += stats.lost_states;
-        w.dangerous_steps += stats.dangerous_steps;
         (w.die, w.time, w.step) = (rank.w.die.clone(), rank.w.time, rank.w.step);
         w.cell.clone_from(&rank.w.cell);
         self.rank = Some(rank);
@@ -339,34 +304,11 @@ struct RankWorld<L: ContactLaw> {
     /// every other ([`SpreadStats`]).
     migrated_among: u64,
     migrated_to_all: u64,
-    /// A rebuild is due at the next step: decided a step ahead (a die: [`RankWorld::rebuild_next`]
-    /// of the step before), or an owner's sphere drifted beyond the list's trigger (any rank's,
-    /// from the last forward message) where no window was evaluated ahead.
+    /// A rebuild is due at the next step: an owner's sphere drifted beyond the list's trigger (any
+    /// rank's, from the last forward message).
     rebuild_due: bool,
-    /// A die's rebuild is due at the step after the next: a sphere drifted beyond the early
-    /// trigger (skin/2 less twice the largest step a sphere made), any rank's. Decided one step
-    /// ahead so that every rank knows, before a step's message travels, that the next step keeps
-    /// the list, and evaluates the next step's window meanwhile ([`RankWorld::window`]).
-    rebuild_next: bool,
-    /// The largest step a sphere of this rank made at the last drift, squared.
-    step2: f64,
-    /// Steps whose pairs were evaluated while a sphere had drifted beyond skin/2 since the last
-    /// build (as LAMMPS counts its "dangerous builds"): a contact could have been missed. Stays
-    /// 0 while no sphere's step more than doubles from one step to the next.
-    dangerous: u64,
-    /// Pairs evaluated while a message travelled, and in all ([`SpreadStats`]).
-    pairs_ahead: u64,
-    pairs: u64,
     /// The forward message's buffers, kept from step to step.
     forward_buffers: ForwardBuffers,
-    /// The longest run of the pair list whose spheres are both owned (none a ghost): the pairs
-    /// a step may evaluate before the ghosts' kinematics arrive, while the forward message of
-    /// the step before travels. Set at every rebuild.
-    window: std::ops::Range<usize>,
-    /// The window's pairs of the coming step are evaluated already (during the last exchange).
-    ahead: bool,
-    /// [`Spread::set_overlap`].
-    overlap: bool,
     /// Every rank holds ghosts of every other (a few ranks, or bricks that all touch): each
     /// step's heads and kinematics go in one all-to-all. Otherwise the heads go by an all-gather
     /// and the kinematics only to the bricks that touch ([`Ranks::exchange_among_into`]). The
@@ -383,16 +325,7 @@ struct ForwardBuffers {
     recv_counts: Vec<usize>,
 }
 
-/// The flags of a forward message's head: a sphere drifted beyond skin/2 since the last build
-/// (the list must be rebuilt before the next pairs), and one beyond the early trigger.
-const FAR: u8 = 1;
-const EARLY: u8 = 2;
-
-fn flag_bits(far: bool, early: bool) -> u8 {
-    (if far { FAR } else { 0 }) | (if early { EARLY } else { 0 })
-}
-
-/// Words at the head of every forward message: the flags ([`FAR`], [`EARLY`]), then the rank's sums
+/// Words at the head of every forward message: whether a rebuild is due, then the rank's sums
 /// (the punch's reaction, the box's virial xx, yy, zz, xy, xz, yz).
 const HEADER_WORDS: usize = 8;
 /// The sums of a forward message's head.
@@ -405,7 +338,7 @@ const KINEMATIC_WORDS: usize = 9;
 const MOTION_WORDS: usize = 15;
 
 impl<L: ContactLaw + Clone> RankWorld<L> {
-    fn take(whole: &World<L>, ranks: &dyn Ranks, overlap: bool) -> Self {
+    fn take(whole: &World<L>, ranks: &dyn Ranks) -> Self {
         let grid = grid_for(whole, ranks.size());
         let reach = crate::engine::domain::reach(whole);
         let p = &whole.particles;
@@ -431,19 +364,9 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             migrated_among: 0,
             migrated_to_all: 0,
             rebuild_due: false,
-            rebuild_next: false,
-            step2: 0.0,
-            dangerous: 0,
-            pairs_ahead: 0,
-            pairs: 0,
             forward_buffers: ForwardBuffers::default(),
             dense: true,
-            window: 0..0,
-            ahead: false,
-            overlap,
         };
-        // the cell order along the cut: the ghosts and their neighbours at one end of the index
-        r.w.slow_axis = r.grid.levels.first().and_then(|l| l.first()).map(|s| s.axis);
         r.relist(ranks);
         // the forces are the whole world's (copied with the spheres): the first half-kick and
         // drift, as `World::run` starts (a ghost moves as its owner moves it)
@@ -451,10 +374,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         let t = Instant::now();
         r.w.first_kick_drift();
         r.w.times.integrate += t.elapsed();
-        let flags = r.drift_flags();
-        let any = ranks.gather_all(&[f64::from(flags)]).iter().fold(0u8, |a, m| a | m[0] as u8);
-        r.rebuild_due = any & FAR != 0;
-        r.rebuild_next = !r.rebuild_due && any & EARLY != 0 && r.w.cell.is_none();
+        r.rebuild_due = ranks.any(r.w.flags().1);
         r
     }
 
@@ -465,8 +385,6 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
     /// replace it at once, in one forward message, which also sums the punch's reaction over the
     /// ranks (the first step reads it, the half-kick and drift do not).
     fn restart(&mut self, recut: Option<Grid>, ranks: &dyn Ranks) {
-        // a rebuild decided one step ahead is due now: the chunk's first step may come first
-        self.rebuild_due |= std::mem::take(&mut self.rebuild_next);
         let (valid, rebuild) = self.w.flags();
         let moved = recut.is_some();
         if let Some(s) = recut {
@@ -490,30 +408,12 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         let t = Instant::now();
         self.w.first_kick_drift();
         self.w.times.integrate += t.elapsed();
-        let flags = self.drift_flags();
-        let (total, any) = self.forward(ranks, mine, flags);
+        let far = self.w.flags().1;
+        let (total, far) = self.forward(ranks, mine, far);
         if mine.is_some() {
             self.apply(total);
         }
-        self.rebuild_due = any & FAR != 0 || self.rebuild_due;
-        self.rebuild_next = !self.rebuild_due && any & EARLY != 0 && self.w.cell.is_none();
-    }
-
-    /// After a first half-kick and drift outside a step (a chunk's start): [`FAR`] when a sphere
-    /// drifted beyond skin/2 since the last build (or a rebuild is pending), [`EARLY`] when one
-    /// drifted beyond the early trigger; the drift's largest step kept for the next trigger.
-    fn drift_flags(&mut self) -> u8 {
-        let (dt, p) = (self.w.params.dt, &self.w.particles);
-        // the ghosts' reference positions are NaN (`blind_ghosts`): only owners count
-        self.step2 = (0..p.len()).filter(|&i| self.owned[i]).map(|i| (dt * p.vel[i]).length_squared()).fold(0.0, f64::max);
-        let early2 = self.early_trigger2();
-        let early = self.w.cell.is_none() && (0..p.len()).any(|i| (p.pos[i] - self.w.ref_pos[i]).length_squared() > early2);
-        flag_bits(self.w.flags().1, early)
-    }
-
-    /// The early trigger, squared: skin/2 less twice the largest step of the last drift.
-    fn early_trigger2(&self) -> f64 {
-        (self.w.skin_trigger2().sqrt() - 2.0 * self.step2.sqrt()).max(0.0).powi(2)
+        self.rebuild_due = far || self.rebuild_due;
     }
 
     /// Whether rank `d`'s brick touches this one: each step's forward messages go to it or come
@@ -579,70 +479,31 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             self.w.times.neighbour += t.elapsed();
         }
         let t2 = Instant::now();
-        debug_assert!(!(self.ahead && need), "a window evaluated ahead of a rebuild");
-        if std::mem::take(&mut self.ahead) {
-            let (w, n) = (self.window.clone(), self.w.contacts.len());
-            let ctx = self.w.context();
-            self.w.pair_stage_range(0..w.start, ctx);
-            self.w.pair_stage_range(w.end..n, ctx);
-        } else {
-            self.w.pair_stage();
-        }
+        self.w.pair_stage();
         let t3 = Instant::now();
         self.w.times.pairs += t3 - t2;
-        self.pairs += self.w.contacts.len() as u64;
-        let die = self.w.cell.is_none();
-        self.w.early_trigger2 = die.then(|| self.early_trigger2());
         self.w.particle_stage(continue_step);
-        if continue_step {
-            self.step2 = self.w.drift.step2;
-        }
         // the punch's reaction and the box's virial: the rank's shares, then every rank's in rank
         // order
         let mine = self.sums();
-        let flags = flag_bits(self.w.flags().1, self.w.drift.early && continue_step);
+        let far = self.w.flags().1;
         // the ghosts' kinematics after every step, the last one's too: a later chunk may evaluate
         // forces before it steps (after an expansion), and the damping reads the ghosts'
         // velocities (without them the thermal cycle drifted from one rank's by 3e-5 in density)
         self.w.times.particles += t3.elapsed();
-        // the next step's pairs without ghosts while the message travels, when the next step
-        // follows in this call and keeps the list (a die: a periodic box moves before its pairs)
-        // (the same on every rank: each reads only what every rank knows)
-        let ahead = self.overlap && continue_step && die && self.dense && !self.rebuild_next;
-        let (total, any) = self.forward_while(ranks, Some(mine), flags, ahead);
+        let (total, far) = self.forward(ranks, Some(mine), far);
         self.apply(total);
-        let far = any & FAR != 0;
-        if !die {
-            // a periodic box: the rebuild at the next step, as `World::run` does it
-            self.rebuild_due = far;
-        } else if self.rebuild_next {
-            // decided a step ago; the early flags of this step are the old list's
-            (self.rebuild_due, self.rebuild_next) = (true, false);
-        } else if far && !ahead {
-            // no window evaluated ahead: the rebuild at once
-            self.rebuild_due = true;
-        } else {
-            // with the window of the next step evaluated on the old list: a sphere past skin/2
-            // now could miss a contact in it (its step more than doubled)
-            self.dangerous += u64::from(far);
-            self.rebuild_next = any & (EARLY | FAR) != 0;
-        }
+        self.rebuild_due = far;
     }
 
     /// The ghosts' positions, velocities and angular velocities from their owners (after the
     /// particle stage: the drift of the next step, or the last step's second half-kick); returns
-    /// the sums over ranks of `sums` (in rank order; zeros for None) and every rank's `flags`
-    /// ([`FAR`], [`EARLY`]) or'ed.
-    fn forward(&mut self, ranks: &dyn Ranks, sums: Option<Sums>, flags: u8) -> (Sums, u8) {
-        self.forward_while(ranks, sums, flags, false)
-    }
-
-    /// [`RankWorld::forward`]; with `ahead`, the window's pairs of the next step are evaluated
-    /// while the message travels (dense messages only).
-    fn forward_while(&mut self, ranks: &dyn Ranks, sums: Option<Sums>, flags: u8, ahead: bool) -> (Sums, u8) {
+    /// the sums over ranks of `sums` (in rank order; zeros for None) and whether `far` is true on
+    /// any rank.
+    fn forward(&mut self, ranks: &dyn Ranks, sums: Option<Sums>, far: bool) -> (Sums, bool) {
         let words = KINEMATIC_WORDS;
         let mut head = [0.0; HEADER_WORDS];
-        head[0] = f64::from(flags);
+        head[0] = f64::from(u8::from(far));
         head[1..].copy_from_slice(&sums.unwrap_or_default());
         // the heads travel in the messages (dense) or by an all-gather (sparse)
         let in_message = if self.dense { HEADER_WORDS } else { 0 };
@@ -664,38 +525,17 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
         }
         f.recv_counts.clear();
         f.recv_counts.extend(self.recv.iter().map(|l| in_message + words * l.len()));
-        let mut busy = std::time::Duration::ZERO;
         let t = Instant::now();
-        let heads = if self.dense && !self.overlap {
-            // (the same on every rank)
+        let heads = if self.dense {
             ranks.exchange_into(&f.send, &f.send_counts, &mut f.recv, &f.recv_counts);
-            Vec::new()
-        } else if self.dense {
-            // every rank the same call, with work or without (the transport is the same)
-            let (w, window) = (&mut self.w, self.window.clone());
-            let mut ctx = w.context();
-            ctx.time += w.params.dt;
-            ranks.exchange_into_while(&f.send, &f.send_counts, &mut f.recv, &f.recv_counts, &mut || {
-                if ahead {
-                    let t = Instant::now();
-                    w.pair_stage_range(window.clone(), ctx);
-                    busy = t.elapsed();
-                }
-            });
-            self.ahead = ahead;
-            if ahead {
-                self.pairs_ahead += self.window.len() as u64;
-            }
             Vec::new()
         } else {
             let heads = ranks.gather_all_fixed(&head);
             ranks.exchange_among_into(&f.send, &f.send_counts, &mut f.recv, &f.recv_counts);
             heads
         };
-        // the work done meanwhile is the pairs'
-        self.w.times.exchange += t.elapsed().saturating_sub(busy);
-        self.w.times.pairs += busy;
-        let (mut total, mut any): (Sums, u8) = ([0.0; HEADER_WORDS - 1], 0);
+        self.w.times.exchange += t.elapsed();
+        let (mut total, mut any): (Sums, bool) = ([0.0; HEADER_WORDS - 1], false);
         let p = &mut self.w.particles;
         let mut at = 0;
         for (r, (list, &n)) in self.recv.iter().zip(&f.recv_counts).enumerate() {
@@ -703,7 +543,7 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             at += n;
             // every rank's head in rank order, whichever way it came: the same sums
             let h = if self.dense { &m[..HEADER_WORDS] } else { &heads[HEADER_WORDS * r..HEADER_WORDS * (r + 1)] };
-            any |= h[0] as u8;
+            any |= h[0] != 0.0;
             for (t, v) in total.iter_mut().zip(&h[1..HEADER_WORDS]) {
                 *t += v;
             }
@@ -826,8 +666,6 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
             })
             .collect();
         self.uncounted = (0..self.counted.len() as u32).filter(|&k| !self.counted[k as usize]).collect();
-        self.window = ghost_free_run(&c.pairs, &self.owned);
-        self.ahead = false;
         if let Some(reach) = self.w.cell.as_ref().map(|c| c.list_reach) {
             let most = ranks.gather_all(&[reach]).iter().map(|m| m[0]).fold(reach, f64::max);
             if let Some(c) = self.w.cell.as_mut() {
@@ -957,19 +795,6 @@ impl<L: ContactLaw + Clone> RankWorld<L> {
 
 /// Words of a sphere's record: id, kinematics and forces, radius, masses and inertias, material,
 /// wall states, wall results.
-/// The longest run `a..b` of `pairs` whose two spheres are both owned (the first of the longest).
-fn ghost_free_run(pairs: &[[u32; 2]], owned: &[bool]) -> std::ops::Range<usize> {
-    let (mut best, mut from) = (0..0, 0);
-    for (k, &[a, b]) in pairs.iter().enumerate() {
-        if !(owned[a as usize] && owned[b as usize]) {
-            from = k + 1;
-        } else if k + 1 - from > best.len() {
-            best = from..k + 1;
-        }
-    }
-    best
-}
-
 fn sphere_words<S: ContactState>() -> usize {
     1 + MOTION_WORDS + 5 + 1 + N_WALLS * S::WORDS + 11
 }

@@ -317,8 +317,6 @@ pub(super) struct ParticleJob<L: ContactLaw> {
     pub(super) ctx: StepContext,
     pub(super) dt: f64,
     pub(super) skin2: f64,
-    /// The early trigger ([`World::early_trigger2`]; skin2 when none is set).
-    pub(super) early2: f64,
     pub(super) gscale: DVec3,
     pub(super) bottom_z: f64,
     pub(super) die_radius: f64,
@@ -347,12 +345,12 @@ unsafe impl<L: ContactLaw> Sync for ParticleJob<L> {}
 
 impl<L: ContactLaw> ParticleJob<L> {
     /// Accumulates and integrates the particles `r` (whose start is a multiple of
-    /// `PUNCH_BLOCK`); what their drift found.
+    /// `PUNCH_BLOCK`); true when one of them moved more than skin/2 since the last build.
     ///
     /// # Safety
     /// The views are those of a live world; no other thread works on a particle in `r`, and
     /// nobody writes the pair results meanwhile.
-    pub(super) unsafe fn run(&self, r: std::ops::Range<usize>) -> Drift {
+    pub(super) unsafe fn run(&self, r: std::ops::Range<usize>) -> bool {
         // one body for both boundaries, specialised at compile time: the die's is unchanged
         if self.cell.is_some() {
             self.run_impl::<true>(r)
@@ -364,7 +362,7 @@ impl<L: ContactLaw> ParticleJob<L> {
     /// # Safety
     /// As [`ParticleJob::run`].
     #[inline(always)]
-    unsafe fn run_impl<const PERIODIC: bool>(&self, r: std::ops::Range<usize>) -> Drift {
+    unsafe fn run_impl<const PERIODIC: bool>(&self, r: std::ops::Range<usize>) -> bool {
         let law = &*self.law;
         let ctx = self.ctx;
         let max_gap = law.max_gap();
@@ -376,8 +374,7 @@ impl<L: ContactLaw> ParticleJob<L> {
         let refp = self.ref_pos.slice();
         let (pos, vel, om, force, torque) = (p.pos, p.vel, p.omega, p.force, p.torque);
         let (pblocks, wstate, wout) = (self.punch_blocks, self.wall_state, self.wall_out);
-        let (mut far, mut early, mut step2) = (false, false, 0.0f64);
-        let early2 = self.early2;
+        let mut far = false;
         let end = r.end;
         let mut psum = 0.0;
         let mut vsum = [0.0f64; 6];
@@ -518,32 +515,11 @@ impl<L: ContactLaw> ParticleJob<L> {
                 *v += half * imi * f;
                 *om.at(i) += half * iii * t;
                 let x = pos.at(i);
-                let dx = dt * *v;
-                *x += dx;
-                let d2 = (*x - *refp.get_unchecked(i)).length_squared();
-                far |= d2 > skin2;
-                early |= d2 > early2;
-                step2 = step2.max(dx.length_squared());
+                *x += dt * *v;
+                far |= (*x - *refp.get_unchecked(i)).length_squared() > skin2;
             }
         }
-        Drift { far, early, step2 }
-    }
-}
-
-/// What a particle stage's drift found among its particles: one moved more than skin/2 since
-/// the last build (`far`: the list must be rebuilt before the next pairs), one moved more than
-/// the early trigger (`early`), and the largest step a particle made, squared.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub(crate) struct Drift {
-    pub(crate) far: bool,
-    pub(crate) early: bool,
-    pub(crate) step2: f64,
-}
-
-impl Drift {
-    /// Both ranges' findings (the same whatever the order: an or and a maximum).
-    pub(super) fn join(self, o: Drift) -> Drift {
-        Drift { far: self.far || o.far, early: self.early || o.early, step2: self.step2.max(o.step2) }
+        far
     }
 }
 

@@ -133,10 +133,6 @@ pub struct World<L: ContactLaw> {
     pub rebuilds: u64,
     /// Carried states that found no pair at a rebuild (a correctness alarm; stays 0).
     pub lost_states: u64,
-    /// Steps of a run spread over ranks whose pairs were evaluated while a sphere had drifted
-    /// beyond skin/2 since the last build ([`crate::engine::decomposed::SpreadStats`]; an alarm,
-    /// stays 0). Counted from the run's start or resume (not in checkpoints).
-    pub dangerous_steps: u64,
     pub times: StageTimes,
     /// Set while `compute_forces` evaluates without advancing contact states.
     eval_only: bool,
@@ -153,15 +149,6 @@ pub struct World<L: ContactLaw> {
     /// kicks would be overwritten unread). Empty: every particle is integrated. Cleared at every
     /// rebuild (which reorders the particles); the rank world sets it again.
     pub(crate) ghosts: Vec<bool>,
-    /// A die rebuild's slowest axis of the cell order, when set (a rank world's cut axis, so
-    /// that its ghosts and the spheres beside them come last or first in index, and the pairs
-    /// of the rest form a run of the list with no ghost in it); None: the longest axis.
-    pub(crate) slow_axis: Option<usize>,
-    /// Some: the particle stage also reports a particle past this squared displacement since
-    /// the last build ([`Drift::early`]), a rank world's trigger for a rebuild one step ahead.
-    pub(crate) early_trigger2: Option<f64>,
-    /// The last particle stage's drift (a rank world reads its early flag and largest step).
-    pub(crate) drift: Drift,
     forces_valid: bool,
     needs_rebuild: bool,
 }
@@ -201,16 +188,12 @@ impl<L: ContactLaw> World<L> {
             ref_pos: Vec::new(),
             rebuilds: 0,
             lost_states: 0,
-            dangerous_steps: 0,
             times: StageTimes::default(),
             punch_blocks: Vec::new(),
             pair_scratch: PairScratch::new(),
             branch: Vec::new(),
             stress_blocks: Vec::new(),
             ghosts: Vec::new(),
-            slow_axis: None,
-            early_trigger2: None,
-            drift: Drift::default(),
             eval_only: false,
             forces_valid: false,
             needs_rebuild: true,
@@ -395,7 +378,7 @@ impl<L: ContactLaw> World<L> {
             let mut far = false;
             // SAFETY: each chunk (one punch block) is claimed by one member; the pair results are
             // not written meanwhile
-            team.particle_queue.work(m, |c| far |= unsafe { jobs.particles.run(jobs.particle_range(c)) }.far);
+            team.particle_queue.work(m, |c| far |= unsafe { jobs.particles.run(jobs.particle_range(c)) });
             if far {
                 team.moved.store(true, Ordering::Relaxed);
             }
@@ -647,7 +630,6 @@ impl<L: ContactLaw> World<L> {
             ctx: self.context(),
             dt: self.params.dt,
             skin2,
-            early2: self.early_trigger2.unwrap_or(skin2),
             gscale: self.params.gravity / self.params.mass_scale,
             bottom_z: self.die.bottom_z,
             die_radius: self.die.radius,
@@ -669,22 +651,14 @@ impl<L: ContactLaw> World<L> {
     }
 
     pub(crate) fn pair_stage(&mut self) {
+        let job = self.pair_job();
         let n = self.contacts.len();
-        self.pair_stage_range(0..n, self.context());
-    }
-
-    /// The pair stage of the pairs `r` alone, in the context `ctx`: each pair's result and state
-    /// depend on its two spheres alone, so the pairs may be evaluated in pieces, in any order.
-    pub(crate) fn pair_stage_range(&mut self, r: std::ops::Range<usize>, ctx: StepContext) {
-        let mut job = self.pair_job();
-        job.ctx = ctx;
-        let (lo, n) = (r.start, r.len());
         // SAFETY: the ranges are disjoint; the particle arrays are not written meanwhile
         if rayon::current_num_threads() <= 1 {
             // the single-thread step loop: the world's scratch, not a new one per step
-            unsafe { job.run(lo..lo + n, &mut self.pair_scratch) }
+            unsafe { job.run(0..n, &mut self.pair_scratch) }
         } else {
-            par_ranges(n, 512, |q| unsafe { job.run(lo + q.start..lo + q.end, &mut PairScratch::new()) });
+            par_ranges(n, 512, |r| unsafe { job.run(r, &mut PairScratch::new()) });
         }
     }
 
@@ -692,18 +666,15 @@ impl<L: ContactLaw> World<L> {
     /// `continue_step`, the first half-kick and drift of the next step.
     pub(crate) fn particle_stage(&mut self, continue_step: bool) {
         let job = self.particle_job(continue_step);
-        let found = std::sync::Mutex::new(Drift::default());
+        let moved = AtomicBool::new(false);
         // SAFETY: the ranges are disjoint and start at multiples of PUNCH_BLOCK; the pair results
         // are not written meanwhile
         par_ranges(self.particles.len(), 128, |r| {
-            let d = unsafe { job.run(r) };
-            if d != Drift::default() {
-                let mut f = found.lock().unwrap_or_else(|e| e.into_inner());
-                *f = f.join(d);
+            if unsafe { job.run(r) } {
+                moved.store(true, Ordering::Relaxed);
             }
         });
-        self.drift = found.into_inner().unwrap_or_else(|e| e.into_inner());
-        if self.drift.far {
+        if moved.into_inner() {
             self.needs_rebuild = true;
         }
     }

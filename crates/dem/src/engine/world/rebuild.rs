@@ -69,7 +69,7 @@ impl<L: ContactLaw> World<L> {
         // threads' ranges) is then a plane across the short axes, with the fewest pairs across
         // it, and each particle's neighbours lie closest in index (a die: x, y, then z)
         let mut axes = [0usize, 1, 2];
-        axes.sort_by_key(|&a| (self.slow_axis != Some(a), std::cmp::Reverse(dims[a])));
+        axes.sort_by_key(|&a| std::cmp::Reverse(dims[a]));
         let [a0, a1, a2] = axes;
         let (n0, n1, n2) = (dims[a0], dims[a1], dims[a2]);
         let ncell = n0 * n1 * n2;
@@ -169,7 +169,7 @@ impl<L: ContactLaw> World<L> {
         let la = l.to_array();
         let dims: [usize; 3] = std::array::from_fn(|a| ((la[a] / reach_max).floor() as usize).max(1));
         let mut axes = [0usize, 1, 2];
-        axes.sort_by_key(|&a| (self.slow_axis != Some(a), std::cmp::Reverse(dims[a])));
+        axes.sort_by_key(|&a| std::cmp::Reverse(dims[a]));
         let [a0, a1, a2] = axes;
         let (n0, n1, n2) = (dims[a0], dims[a1], dims[a2]);
         let ncell = n0 * n1 * n2;

@@ -261,9 +261,6 @@ pub struct SinterSummary {
     #[serde(default)]
     pub step_changes: u32,
     pub lost_contact_states: u64,
-    /// Steps spread over ranks whose pairs used a list a sphere had outrun (an alarm: 0).
-    #[serde(default)]
-    pub dangerous_steps: u64,
     /// The relative density at the end of the cycle in rings of the column (ring mid radius m,
     /// ρ) over its whole height, and in slices (mid height above the bottom m, ρ) over the whole
     /// section, bins about two mean diameters wide (`density-profile-radial.csv`,

@@ -761,7 +761,6 @@ fn cycle(
         sinter_dt_min_s: adaptive.as_ref().map_or(s.dt, |a| a.dt_max / (1u64 << a.deepest) as f64),
         step_changes,
         lost_contact_states: w.lost_states,
-        dangerous_steps: w.dangerous_steps,
         density_profile_radial: profiles.radial,
         density_profile_axial: profiles.axial,
         density_profile_radial_bulk: profiles.radial_bulk,

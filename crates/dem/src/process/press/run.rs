@@ -53,9 +53,6 @@ pub struct PressSummary {
     pub unbalanced_force_ratio: f64,
     pub neighbour_rebuilds: u64,
     pub lost_contact_states: u64,
-    /// Steps spread over ranks whose pairs used a list a sphere had outrun (an alarm: 0).
-    #[serde(default)]
-    pub dangerous_steps: u64,
     /// What the run did not reach (e.g. the target pressure), also printed as it ends.
     #[serde(default)]
     pub warnings: Vec<String>,
@@ -378,7 +375,6 @@ fn run_from(
         unbalanced_force_ratio: m.unbalanced_force_ratio,
         neighbour_rebuilds: w.rebuilds,
         lost_contact_states: w.lost_states,
-        dangerous_steps: w.dangerous_steps,
         warnings,
         stage_times: w.times.as_json(),
         stage_times_by_rank: w.times.by_rank(ranks),

@@ -563,9 +563,6 @@ pub struct RveSummary {
     pub cycle_wall_s: f64,
     pub csv: PathBuf,
     pub lost_contact_states: u64,
-    /// Steps spread over ranks whose pairs used a list a sphere had outrun (an alarm: 0).
-    #[serde(default)]
-    pub dangerous_steps: u64,
     /// Uniaxial path: when the lateral stress began to be released (heating clock), s.
     pub lateral_release_s: Option<f64>,
     /// Uniaxial path: when the run ended before the cycle's end because the cell had flattened
@@ -942,7 +939,6 @@ pub fn cycle_on(
         cycle_wall_s: t_run.elapsed().as_secs_f64() - cold_wall,
         csv,
         lost_contact_states: w.lost_states,
-        dangerous_steps: w.dangerous_steps,
         lateral_release_s: t_release.is_finite().then_some(t_release),
         ended_early_s: ended.as_ref().map(|e| e.0),
         ended_early: ended.map(|e| e.1),
