@@ -333,7 +333,10 @@ impl Eam {
             let rho = SyncPtr(ws.rho.as_mut_ptr());
             let spill = SyncPtr(ws.spill_rho.as_mut_ptr());
             let near = (SyncPtr(ws.near_j.as_mut_ptr()), SyncPtr(ws.near_s.as_mut_ptr()), SyncPtr(ws.near_len.as_mut_ptr()));
-            blocks.par_iter().for_each(|b| {
+            // one block per task: rayon's default split ran up to a quarter of the blocks as one
+            // unsplittable piece, so a thread that finished early slept while the other ran it
+            // (docs/md.md, "Blocks one at a time"); which thread runs a block changes no sum
+            blocks.par_iter().with_max_len(1).for_each(|b| {
                 // SAFETY: block b writes rho[lo..hi] and its own spill segment only; the blocks
                 // and segments are disjoint (row_blocks), and every j of its rows is >= lo. Its
                 // rows' near pairs lie within their own list rows.
@@ -376,7 +379,8 @@ impl Eam {
             let f = SyncPtr(sys.f.as_mut_ptr());
             let spill = SyncPtr(ws.spill_f.as_mut_ptr());
             let part = SyncPtr(partial.as_mut_ptr());
-            blocks.par_iter().for_each(|b| {
+            // one block per task, as for the density
+            blocks.par_iter().with_max_len(1).for_each(|b| {
                 // SAFETY: as for the density; block b also owns the chunk partials of its rows
                 // (blocks are whole chunks).
                 unsafe {

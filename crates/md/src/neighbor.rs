@@ -219,6 +219,9 @@ impl NeighborList {
         let sorted = order.iter().enumerate().all(|(k, &j)| k == j);
         let chunks: Vec<(Vec<u32>, Vec<u32>, Vec<u8>)> = (0..n.div_ceil(BUILD_CHUNK))
             .into_par_iter()
+            // one chunk per task, so that an idle thread can take any chunk not yet started (as
+            // the force passes' blocks)
+            .with_max_len(1)
             .map(|ch| {
                 let (lo, hi) = (ch * BUILD_CHUNK, ((ch + 1) * BUILD_CHUNK).min(n));
                 let mut cnt = Vec::with_capacity(hi - lo);
