@@ -4,7 +4,10 @@
 //! pool of two, alternated in one process, so that a change of the machine's load hits both:
 //!   SINTERSCALE_SHARED=../shared cargo run --release -p sinterscale-md --example thread_scaling
 //! Prints, per repetition, the median of 9 evaluations (and of 5 builds) on each pool and their
-//! ratio, then the medians of the ratios.
+//! ratio, and the time of 100 whole NVE steps of 5 fs from the same start on each pool (kicks,
+//! drift, the rebuild test and the rebuilds the atoms' motion asks for included: what `sinter md
+//! run` times), then the medians of the ratios.
+use sinterscale_md::dynamics::{Ensemble, Md};
 use sinterscale_md::eam::EamTables;
 use sinterscale_md::force::{Eam, Workspace};
 use sinterscale_md::lattice::{Lattice, LatticeKind};
@@ -37,9 +40,11 @@ fn main() {
     let mut nl = NeighborList::new(eam.cutoff(), 1.0);
     nl.build(&mut sys).expect("a dense crystal builds");
     let mut ws = Workspace::default();
-    let (mut force_ratio, mut build_ratio) = (Vec::new(), Vec::new());
+    // the whole steps start from one engine, cloned for each run
+    let start = Md::new(sys.clone(), std::sync::Arc::new(eam.clone()), 1.0).expect("a dense crystal starts");
+    let (mut force_ratio, mut build_ratio, mut step_ratio) = (Vec::new(), Vec::new(), Vec::new());
     for rep in 1..=5 {
-        let mut ms = [[0.0f64; 2]; 2];
+        let mut ms = [[0.0f64; 3]; 2];
         for (k, pool) in pools.iter().enumerate() {
             pool.install(|| {
                 let force: Vec<f64> = (0..9)
@@ -56,20 +61,32 @@ fn main() {
                         t.elapsed().as_secs_f64() * 1e3
                     })
                     .collect();
-                ms[k] = [median(force), median(build)];
+                let mut md = start.clone();
+                let t = std::time::Instant::now();
+                md.run(&Ensemble::Nve, 0.005, 100, 50, |_| Ok(())).expect("the crystal stays stable");
+                ms[k] = [median(force), median(build), t.elapsed().as_secs_f64() * 1e3];
             });
         }
         force_ratio.push(ms[0][0] / ms[1][0]);
         build_ratio.push(ms[0][1] / ms[1][1]);
+        step_ratio.push(ms[0][2] / ms[1][2]);
         println!(
-            "rep {rep}: force {:.2} ms on 1 thread, {:.2} ms on 2 (x{:.3}); list build {:.2} ms, {:.2} ms (x{:.3})",
+            "rep {rep}: force {:.2} ms on 1 thread, {:.2} ms on 2 (x{:.3}); list build {:.2} ms, {:.2} ms (x{:.3}); 100 steps {:.0} ms, {:.0} ms (x{:.3})",
             ms[0][0],
             ms[1][0],
             ms[0][0] / ms[1][0],
             ms[0][1],
             ms[1][1],
-            ms[0][1] / ms[1][1]
+            ms[0][1] / ms[1][1],
+            ms[0][2],
+            ms[1][2],
+            ms[0][2] / ms[1][2]
         );
     }
-    println!("medians of the ratios: force x{:.3}, list build x{:.3}", median(force_ratio), median(build_ratio));
+    println!(
+        "medians of the ratios: force x{:.3}, list build x{:.3}, 100 steps x{:.3}",
+        median(force_ratio),
+        median(build_ratio),
+        median(step_ratio)
+    );
 }
