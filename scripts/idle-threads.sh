@@ -7,7 +7,7 @@
 #   scripts/idle-threads.sh SINTER ARGS...
 # e.g.
 #   scripts/idle-threads.sh target/release/sinter md run "$PWD/examples/md/bench-nial-16k.toml" --threads 2 --json
-# Prints, per thread of the process that ran for more than 100 ms: sched-ins (times it was put on
+# Prints, per thread of the run (the main one included) that ran for more than 100 ms: sched-ins (times it was put on
 # a core), sleep (ms off the cores, waiting for work), delay (ms between its wake-up and its
 # running), run (ms on a core); then the sleep over the run's wall time.
 # Needs perf (Debian: apt-get install -y linux-perf) and the right to record scheduler events
@@ -22,9 +22,12 @@ t0=$(date +%s.%N)
 (cd "$tmp" && perf sched record -o "$tmp/sched.data" "$bin" "$@" > "$tmp/out.txt" 2> "$tmp/err.txt") || {
   echo "error: the run failed; its last lines:" >&2; tail -5 "$tmp/err.txt" >&2; exit 1; }
 t1=$(date +%s.%N)
-perf sched timehist -i "$tmp/sched.data" 2>/dev/null | awk -v wall="$(echo "$t1 - $t0" | bc -l)" '
-  # timehist columns: time, cpu, task[tid/pid], wait (sleep) time, scheduling delay, run time
-  $3 ~ /\[[0-9]+\/[0-9]+\]$/ { n[$3]++; w[$3] += $4; d[$3] += $5; r[$3] += $6 }
+# the scheduler records every task of the machine: the run's own are those of its command name
+# (the kernel keeps 15 characters of it)
+comm=$(basename "$bin" | cut -c1-15)
+perf sched timehist -i "$tmp/sched.data" 2>/dev/null | awk -v wall="$(echo "$t1 - $t0" | bc -l)" -v comm="$comm" '
+  # timehist columns: time, cpu, task[tid] or task[tid/pid], wait (sleep) time, scheduling delay, run time
+  index($3, comm "[") == 1 { n[$3]++; w[$3] += $4; d[$3] += $5; r[$3] += $6 }
   END {
     for (k in n) if (r[k] > 100) {
       printf "%-34s sched-ins %5d  sleep %8.1f ms  delay %6.1f ms  run %8.1f ms\n", k, n[k], w[k], d[k], r[k]
