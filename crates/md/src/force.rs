@@ -14,8 +14,8 @@
 //! and interval (ρ'_{e_i}, ρ'_{e_j}, (rφ)' and rφ).
 //!
 //! Parallelism and determinism: the rows are split into a fixed set of blocks of whole chunks
-//! (`row_blocks`, a function of the atom count and the list, never of the thread count), run in
-//! parallel. A row adds its pair's share into j directly when j lies in its own block, and into
+//! (`row_blocks`, a function of the atom count and the list, never of the thread count), shrinking
+//! towards the end and taken in order by whichever thread is free. A row adds its pair's share into j directly when j lies in its own block, and into
 //! the block's spill segment otherwise; a second pass adds the spill segments into the atoms in
 //! block order. Every sum is thus formed in one order for any number of threads, and energies and
 //! virials are summed per fixed chunk of atoms and then over chunks in order, so the results are
@@ -26,6 +26,7 @@ use crate::neighbor::NeighborList;
 use crate::system::System;
 use crate::MdError;
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Atoms per chunk for partial sums (fixed: independent of the thread count).
 pub const CHUNK: usize = 256;
@@ -119,21 +120,59 @@ struct RowBlock {
     off: usize,
 }
 
-/// The fixed partition of the rows into blocks: at most `BLOCKS` of whole chunks, a function of
-/// the atom count and the list only, never of the thread count.
-fn row_blocks(n: usize, nl: &NeighborList) -> Vec<RowBlock> {
-    let nchunks = n.div_ceil(CHUNK);
+/// Chunk boundaries of the blocks: at most `BLOCKS` blocks of whole chunks, shrinking towards the
+/// end (block b ends at the fraction 1 − (1 − (b+1)/nb)² of the chunks, the last ones a chunk
+/// each). The threads take the blocks in order (`for_each_block`), so the last to finish are the
+/// shortest and a thread that runs out of work waits at most a short block for the other. A
+/// function of the chunk count only, never of the thread count.
+fn block_bounds(nchunks: usize) -> Vec<usize> {
     let nb = nchunks.min(BLOCKS);
-    let mut out = Vec::with_capacity(nb);
+    let mut out = vec![0];
+    for b in 1..=nb {
+        let u = 1.0 - b as f64 / nb as f64;
+        let c = ((nchunks as f64 * (1.0 - u * u)).round() as usize).min(nchunks);
+        if c > *out.last().expect("starts at 0") {
+            out.push(c);
+        }
+    }
+    if *out.last().expect("starts at 0") < nchunks {
+        out.push(nchunks);
+    }
+    out
+}
+
+/// The fixed partition of the rows into blocks (`block_bounds`), a function of the atom count
+/// and the list only, never of the thread count.
+fn row_blocks(n: usize, nl: &NeighborList) -> Vec<RowBlock> {
+    let bounds = block_bounds(n.div_ceil(CHUNK));
+    let mut out = Vec::with_capacity(bounds.len());
     let mut off = 0;
-    for b in 0..nb {
-        let lo = (b * nchunks / nb * CHUNK).min(n);
-        let hi = ((b + 1) * nchunks / nb * CHUNK).min(n);
+    for w in bounds.windows(2) {
+        let (lo, hi) = ((w[0] * CHUNK).min(n), (w[1] * CHUNK).min(n));
         let end = nl.row_max_j[lo..hi].iter().map(|&j| j as usize + 1).max().unwrap_or(hi).max(hi);
         out.push(RowBlock { lo, hi, end, off });
         off += end - hi;
     }
     out
+}
+
+/// Runs `f` on every block, each taken in index order by whichever thread is free next (a shared
+/// counter): the blocks shrink towards the end, so the pass ends on short blocks. (A `par_iter`
+/// hands out halves of the range first, and its last blocks to finish could be long ones.)
+/// Which thread runs a block changes no sum: each block writes only its own rows and spill.
+fn for_each_block(blocks: &[RowBlock], f: impl Fn(&RowBlock) + Sync) {
+    let next = AtomicUsize::new(0);
+    let run = || loop {
+        let k = next.fetch_add(1, Ordering::Relaxed);
+        let Some(b) = blocks.get(k) else { break };
+        f(b);
+    };
+    let workers = rayon::current_num_threads().min(blocks.len());
+    if workers <= 1 {
+        run();
+    } else {
+        (0..workers).into_par_iter().with_max_len(1).for_each(|_| run());
+    }
 }
 
 /// Adds every block's spill segment into the atoms it covers, chunk by chunk in parallel and, for
@@ -333,10 +372,9 @@ impl Eam {
             let rho = SyncPtr(ws.rho.as_mut_ptr());
             let spill = SyncPtr(ws.spill_rho.as_mut_ptr());
             let near = (SyncPtr(ws.near_j.as_mut_ptr()), SyncPtr(ws.near_s.as_mut_ptr()), SyncPtr(ws.near_len.as_mut_ptr()));
-            // one block per task: rayon's default split ran up to a quarter of the blocks as one
-            // unsplittable piece, so a thread that finished early slept while the other ran it
-            // (docs/md.md, "Blocks one at a time"); which thread runs a block changes no sum
-            blocks.par_iter().with_max_len(1).for_each(|b| {
+            // the blocks taken in order by whichever thread is free (docs/md.md, "Blocks one at a
+            // time" and "Shrinking blocks"); which thread runs a block changes no sum
+            for_each_block(&blocks, |b| {
                 // SAFETY: block b writes rho[lo..hi] and its own spill segment only; the blocks
                 // and segments are disjoint (row_blocks), and every j of its rows is >= lo. Its
                 // rows' near pairs lie within their own list rows.
@@ -379,8 +417,8 @@ impl Eam {
             let f = SyncPtr(sys.f.as_mut_ptr());
             let spill = SyncPtr(ws.spill_f.as_mut_ptr());
             let part = SyncPtr(partial.as_mut_ptr());
-            // one block per task, as for the density
-            blocks.par_iter().with_max_len(1).for_each(|b| {
+            // the blocks in order, as for the density
+            for_each_block(&blocks, |b| {
                 // SAFETY: as for the density; block b also owns the chunk partials of its rows
                 // (blocks are whole chunks).
                 unsafe {
@@ -701,4 +739,26 @@ pub fn evaluate(sys: &System, eam: &Eam) -> Result<Evaluation, MdError> {
         pressure_bar: (p[0] + p[1] + p[2]) / 3.0,
         volume: vol,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The blocks cover every chunk once, in order, at most `BLOCKS` of them, and shrink: the
+    /// last is at most a quarter of the first wherever there are enough chunks for it (the
+    /// point of the schedule: a pass ends on short blocks).
+    #[test]
+    fn blocks_cover_the_chunks_and_shrink_towards_the_end() {
+        for nchunks in [1, 2, 5, 23, 24, 25, 63, 125, 1000, 4001] {
+            let b = block_bounds(nchunks);
+            assert_eq!((b[0], *b.last().unwrap()), (0, nchunks), "{nchunks} chunks: {b:?}");
+            assert!(b.windows(2).all(|w| w[0] < w[1]), "{nchunks} chunks: empty or reversed blocks {b:?}");
+            assert!(b.len() - 1 <= BLOCKS.min(nchunks), "{nchunks} chunks: {} blocks", b.len() - 1);
+            let sizes: Vec<usize> = b.windows(2).map(|w| w[1] - w[0]).collect();
+            if nchunks >= 4 * BLOCKS {
+                assert!(4 * sizes[sizes.len() - 1] <= sizes[0], "{nchunks} chunks: sizes {sizes:?}");
+            }
+        }
+    }
 }
