@@ -14,9 +14,10 @@
 //! and interval (ρ'_{e_i}, ρ'_{e_j}, (rφ)' and rφ).
 //!
 //! Parallelism and determinism: the rows are split into a fixed set of blocks of whole chunks
-//! (`row_blocks`, a function of the atom count and the list, never of the thread count), shrinking
-//! towards the end and taken in order by whichever thread is free. A row adds its pair's share into j directly when j lies in its own block, and into
-//! the block's spill segment otherwise; a second pass adds the spill segments into the atoms in
+//! (`row_blocks`, a function of the atom count and the list, never of the thread count),
+//! shrinking towards the end and taken in order by whichever thread is free. A row adds its
+//! pair's share into j directly when j lies in its own block, and into the block's spill segment
+//! otherwise; a second pass adds the spill segments into the atoms in
 //! block order. Every sum is thus formed in one order for any number of threads, and energies and
 //! virials are summed per fixed chunk of atoms and then over chunks in order, so the results are
 //! bit-for-bit identical for any number of threads.
@@ -128,15 +129,13 @@ struct RowBlock {
 fn block_bounds(nchunks: usize) -> Vec<usize> {
     let nb = nchunks.min(BLOCKS);
     let mut out = vec![0];
+    // b = nb gives u = 0, so the last bound is nchunks; rounding merges blocks of under a chunk
     for b in 1..=nb {
         let u = 1.0 - b as f64 / nb as f64;
-        let c = ((nchunks as f64 * (1.0 - u * u)).round() as usize).min(nchunks);
+        let c = (nchunks as f64 * (1.0 - u * u)).round() as usize;
         if c > *out.last().expect("starts at 0") {
             out.push(c);
         }
-    }
-    if *out.last().expect("starts at 0") < nchunks {
-        out.push(nchunks);
     }
     out
 }

@@ -219,8 +219,9 @@ impl NeighborList {
         let sorted = order.iter().enumerate().all(|(k, &j)| k == j);
         let chunks: Vec<(Vec<u32>, Vec<u32>, Vec<u8>)> = (0..n.div_ceil(BUILD_CHUNK))
             .into_par_iter()
-            // one chunk per task, so that an idle thread can take any chunk not yet started (as
-            // the force passes' blocks)
+            // one chunk per task, so that an idle thread can take any chunk not yet started (the
+            // chunks are of equal size, so rayon's order of handing them out matters little here,
+            // unlike for the force passes' shrinking blocks)
             .with_max_len(1)
             .map(|ch| {
                 let (lo, hi) = (ch * BUILD_CHUNK, ((ch + 1) * BUILD_CHUNK).min(n));
